@@ -22,6 +22,7 @@ import scipy.sparse as sp
 
 from ..model.skeleton import Z_NAMES
 from ..problem.definition import SquatToStandProblem
+from .blas import limit_blas_threads
 from .boundary import EndStates
 from .formulation import Formulation
 from .layout import Layout, NamedBlocks
@@ -106,6 +107,7 @@ class Collocation:
         False uses CasADi's virtual machine, None follows KNEEFORCE_COMPILE (default: a cached
         library if there is one, else the virtual machine while it compiles in the background;
         kneeforce.ocp.compiled)."""
+        limit_blas_threads()
         self.problem = problem
         self.use_compiled = compiled
         self.compiled = None
@@ -325,7 +327,10 @@ class Collocation:
         last = np.zeros((1, n))
         last[0, -1] = 1.0
         rho = rho + ca.mtimes(ca.mtimes(ca.DM(Sel_a), lam_g[off:off + len(ia)]), ca.DM(last))
-        H = ca.diagcat(*ca.horzsplit(f_hess.map(n, "thread", 2)(V, lam_f * ca.DM(wq).T, lam_path, rho, R, *prm), nv))
+        # the mapped blocks' nonzeros, block after block, are the block diagonal's in its
+        # column-major order: H is that vector with the block-diagonal pattern (no copies)
+        Hb = f_hess.map(n, par, 2)(V, lam_f * ca.DM(wq).T, lam_path, rho, R, *prm)
+        H = ca.MX(ca.kron(ca.Sparsity.diag(n), f_hess.sparsity_out(0)), Hb.nz[:])
         if n_nodes:
             H = ca.diagcat(H, ca.DM(ca.Sparsity(nm * n_nodes, nm * n_nodes)))
         nlp = {"x": w, "p": p, "f": f, "g": g}
@@ -365,12 +370,10 @@ class Collocation:
         add(pts * npth + rp, pts * nv + cp, pts * nzp + np.arange(nzp), 1.0)
         row0 = npth * n
         eye = np.arange(NX)
-        # Each defect block (one interval, one point) keeps a dense NX x nv pattern, as the
-        # block products it replaces had: the exact pattern (8x fewer nonzeros) changes MUMPS's
-        # pivoting and so IPOPT's path (on the reference problem, tests/reference_run.py, 41
-        # instead of 37 iterations and 1e-5 relative differences in weakly determined
-        # variables at the same objective to 2e-13) without a measurable gain in time.
-        rr, cc = np.divmod(np.arange(NX * nv), nv)
+        # The defects' pattern is exact: x' of a point depends on few of its variables (34
+        # nonzeros of 26 x 49 on the default model).  Padding each defect block to a dense
+        # NX x nv block, as the block products this map replaced had, made the KKT matrix 8x
+        # denser and MUMPS's factorization 60 % slower (50 intervals: 33 -> 21 ms per iteration).
         for stride, coef in types:
             j = np.arange(N)[:, None]
             for o, (a_x, c_f) in coef.items():
@@ -379,7 +382,6 @@ class Collocation:
                     add(row0 + j * NX + rx, k * nv + cx, off_x + k * nzx + np.arange(nzx), c_f)
                 if a_x != 0.0:
                     add(row0 + j * NX + eye, k * nv + eye, np.full((N, NX), one), a_x)
-                add(row0 + j * NX + rr, k * nv + cc, np.full((N, NX * nv), one), 0.0)   # dense block
             row0 += NX * N
         sel = np.flatnonzero(np.isin(rx, ia))
         pos = {a: i for i, a in enumerate(ia)}

@@ -58,7 +58,7 @@ import casadi as ca
 import numpy as np
 
 #: bump when the generated code changes for the same key
-GENERATOR_VERSION = 3
+GENERATOR_VERSION = 4
 COMPILER_FLAGS = ("-O1", "-fPIC")
 LIBRARY = "point.so"
 SIDECAR = "entry.json"
@@ -243,13 +243,23 @@ def _generate(node: ca.Function, xsc, ysc, n_const: int, folder: Path) -> list[P
     # derivatives of the NLP's f and g when it creates the solver)
     fs = [val, val.reverse(1), *point_derivative_functions(nodep, xsc, ysc, n_params=n_const)]
     files = []
-    for f in fs:
+    for f in map(_eliminated, fs):
         name = f"{f.name()}.c"
         cg = ca.CodeGenerator(name, {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"})
         cg.add(f)
         cg.generate(str(folder) + os.sep)
         files.append(folder / name)
     return files
+
+
+def _eliminated(f: ca.Function) -> ca.Function:
+    """``f`` with its common subexpressions merged (CasADi's ``cse``), for the C code only:
+    the SX derivatives repeat much of their work (on the default model the Hessian has 131k
+    instructions per point, 89k after elimination; the Jacobians 43.6k, 15.3k).  Merging
+    identical expressions changes no operation, so the values stay those of the virtual
+    machine's graph (tests/test_compiled.py)."""
+    ins = f.sx_in()
+    return ca.Function(f.name(), ins, f.call(ins), f.name_in(), f.name_out(), {"cse": True})
 
 
 def _compile(files: list[Path], out: Path, cc: str) -> None:
