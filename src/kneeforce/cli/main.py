@@ -9,6 +9,7 @@ import argparse
 import sys
 import threading
 
+from ..config.schema import ParameterError
 from . import analyze, knee, outputs, run, studies, track, validate
 from .common import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, Parser, UsageError
 
@@ -232,6 +233,9 @@ def _run(handler, args) -> int:
             raise KeyboardInterrupt   # a failure caused by the signal (compiled code swallowed it)
         return code
     except UsageError as e:
+        _error(f"kneeforce {args.command}: error: {e}")
+        return EXIT_USAGE
+    except ParameterError as e:      # bad input found late (e.g. an environment setting)
         _error(f"kneeforce {args.command}: error: {e}")
         return EXIT_USAGE
     except KeyboardInterrupt:
