@@ -185,22 +185,25 @@ def test_no_compiler_falls_back_with_a_notice(monkeypatch, tmp_path, capsys):
                                     {"intervals": 4, "excitation_nodes": 3}])
 def test_assembled_derivatives_are_casadis_own(monkeypatch, tmp_path, solver):
     """The block assembly of the constraint Jacobian and of the Lagrangian's Hessian equals
-    CasADi's differentiation of the NLP's f and g (virtual machine path)."""
+    CasADi's differentiation of the NLP's f and g (virtual machine path); the excitation-rate
+    regularization's weight is raised so that its terms are not lost in the tolerance."""
     monkeypatch.setenv("KNEEFORCE_CACHE_DIR", str(tmp_path))
-    c = Collocation(problem_from_mapping({"solver": solver}), compiled=False)
+    c = Collocation(problem_from_mapping({"solver": solver, "objective": {"excitation_rate_regularization": 1e-2}}),
+                    compiled=False)
     c.build()
     x, p = c.nlp["x"], c.nlp["p"]
+    pv = c.nlp_parameter()
     rs = np.random.RandomState(3)
     w = c.w0 + 0.01 * rs.randn(len(c.w0))
     lam_f, lam_g = 0.7, rs.randn(c.nlp["g"].numel())
-    J = ca.Function("J", [x, p], [ca.jacobian(c.nlp["g"], x)])(w, c.constants)
-    Jc = c.nlp_functions["jac_g"](w, c.constants)[1]
+    J = ca.Function("J", [x, p], [ca.jacobian(c.nlp["g"], x)])(w, pv)
+    Jc = c.nlp_functions["jac_g"](w, pv)[1]
     np.testing.assert_allclose(np.array(ca.densify(Jc)), np.array(ca.densify(J)), rtol=1e-12, atol=1e-12)
     lam = ca.MX.sym("lam", c.nlp["g"].numel())
     lag = lam_f * c.nlp["f"] + ca.dot(lam, c.nlp["g"])
-    H = ca.Function("H", [x, p, lam], [ca.triu(ca.hessian(lag, x)[0])])(w, c.constants, lam_g)
-    Hc = c.nlp_functions["hess_lag"](w, c.constants, lam_f, lam_g)
+    H = ca.Function("H", [x, p, lam], [ca.triu(ca.hessian(lag, x)[0])])(w, pv, lam_g)
+    Hc = c.nlp_functions["hess_lag"](w, pv, lam_f, lam_g)
     np.testing.assert_allclose(np.array(ca.densify(Hc)), np.array(ca.densify(H)), rtol=1e-10, atol=1e-10)
-    g_grad = ca.Function("G", [x, p], [ca.gradient(c.nlp["f"], x)])(w, c.constants)
-    np.testing.assert_allclose(np.array(c.nlp_functions["grad_f"](w, c.constants)[1]), np.array(g_grad),
+    g_grad = ca.Function("G", [x, p], [ca.gradient(c.nlp["f"], x)])(w, pv)
+    np.testing.assert_allclose(np.array(c.nlp_functions["grad_f"](w, pv)[1]), np.array(g_grad),
                                rtol=1e-12, atol=1e-12)

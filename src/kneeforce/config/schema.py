@@ -37,6 +37,7 @@ _CONVERSIONS: dict[str, dict[str, float]] = {
     "N m s/rad": {"N m s/rad": 1.0},
     "N/strain": {"N/strain": 1.0},
     "s": {"s": 1.0, "ms": 1e-3},
+    "s^2": {"s^2": 1.0, "ms^2": 1e-6},
     "1": {"1": 1.0, "%": 1e-2},
     "m/s^2": {"m/s^2": 1.0},
     "Hz": {"Hz": 1.0},

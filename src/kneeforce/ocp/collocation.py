@@ -177,9 +177,34 @@ class Collocation:
         return np.zeros((self.formulation.n_reference, len(self.times())))
 
     def nlp_parameter(self) -> np.ndarray:
-        """The NLP's parameter vector: the node's constants, then the reference by mesh point."""
+        """The NLP's parameter vector: the node's constants, the reference by mesh point, then
+        the weight of the excitation-rate regularization (s^2)."""
         return np.r_[np.asarray(self.constants, float).ravel(),
-                     np.asarray(self.reference_values(), float).ravel(order="F")]
+                     np.asarray(self.reference_values(), float).ravel(order="F"),
+                     self.problem.objective.excitation_rate_regularization]
+
+    def excitation_rate_matrix(self, n_w: int) -> sp.csc_matrix:
+        """Q (n_w x n_w, symmetric): 0.5 w' Q w = sum over consecutive mesh points of
+        sum_i (u_i(t_k+1) - u_i(t_k))^2 / (t_k+1 - t_k), the trapezoidal-mesh estimate of the
+        integral of sum_i (du_i/dt)^2 dt (1/s) on the scaled NLP variables w.
+
+        Why: the trapezoidal defects of the activations constrain only the mean of da/dt over
+        each interval, so the excitations of neighbouring mesh points are tied to each other
+        in a chain that neither damps nor amplifies a node-to-node alternation (u_k = u +
+        (-1)^k d); the objective does not see that mode, and its conditioning worsens with
+        the mesh (IPOPT: 40, 69 and 121 iterations at 50, 100 and 200 intervals).  A small
+        weight on the excitations' rate removes the mode (31, 36 and 57 iterations) while the
+        paper's stress integral moves by 0.02-0.03 % (``objective.excitation_rate_regularization``)."""
+        fm = self.formulation
+        nv = self.nx + self.ny
+        t = self.times()
+        iu = np.arange(self.nx, nv)[fm.y_layout["u"]]
+        su = np.asarray(fm.y_layout.scale)[fm.y_layout["u"]]        # u in SI = w * scale
+        k = np.arange(len(t) - 1)[:, None]
+        a, b = (k * nv + iu).ravel(), ((k + 1) * nv + iu).ravel()
+        c = (2.0 * np.broadcast_to(su ** 2, (len(k), len(iu))) / np.diff(t)[:, None]).ravel()
+        Q = sp.coo_matrix((np.r_[c, c, -c, -c], (np.r_[a, b, a, b], np.r_[a, b, b, a])), shape=(n_w, n_w))
+        return Q.tocsc()
 
     def _point_functions(self):
         """The per-point functions, values (:func:`point_value_function`) and derivatives
@@ -268,16 +293,19 @@ class Collocation:
         n_c, n_r = len(self.constants), self.formulation.n_reference
         # the NLP's parameter: the node's constants, then the per-point reference of a tracking
         # term (column by column), so a built NLP serves any numbers and any measured motion
-        p = ca.MX.sym("p", n_c + n_r * n, 1)
+        p = ca.MX.sym("p", n_c + n_r * n + 1, 1)
         prm = [p[:n_c]]                           # the node's constants (map repeats them)
-        R = ca.reshape(p[n_c:], n_r, n)
+        R = ca.reshape(p[n_c:n_c + n_r * n], n_r, n)
+        eps = p[-1]                               # weight of the excitation-rate regularization
         V = ca.reshape(w[:nv * n], nv, n)
         # compiled per-point functions are cheap next to starting threads; the virtual
         # machine's Hessian and Jacobians are not
-        par = "serial" if self.compiled is not None else "thread"
-        xdot, path, cost = f_val.map(n, par, 2)(V, R, *prm)
-        Jx, Jp = f_jac.map(n, par, 2)(V, R, *prm)
-        cost_g, gc = f_grad.map(n, par, 2)(V, R, *prm)
+        # (map(n, "serial", k) is not a plain serial map: it builds a threaded helper, 5x slower to
+        # build at 200 intervals)
+        par = ("serial",) if self.compiled is not None else ("thread", 2)
+        xdot, path, cost = f_val.map(n, *par)(V, R, *prm)
+        Jx, Jp = f_jac.map(n, *par)(V, R, *prm)
+        cost_g, gc = f_grad.map(n, *par)(V, R, *prm)
         wq = self._quadrature_weights()
         types = self._defect_types()
         g_parts = [ca.vec(path)]
@@ -310,6 +338,15 @@ class Collocation:
         f = ca.mtimes(cost, ca.DM(wq))
         grad = ca.vertcat(ca.vec(gc * ca.repmat(ca.DM(wq).T, nv, 1)), ca.DM.zeros(nm * n_nodes, 1))
         f_for_grad = ca.mtimes(cost_g, ca.DM(wq))
+        # the excitation-rate regularization (excitation_rate_matrix), with free excitations
+        # only: the paper's excitation nodes already tie u to a few values
+        Q_rate = None
+        if not n_nodes:
+            Qs = self.excitation_rate_matrix(w.numel())
+            Q_rate = ca.DM(ca.Sparsity(Qs.shape[0], Qs.shape[1], Qs.indptr.tolist(), Qs.indices.tolist()), Qs.data)
+            Qw = ca.mtimes(Q_rate, w)
+            rate = 0.5 * eps * ca.dot(w, Qw)
+            f, f_for_grad, grad = f + rate, f_for_grad + rate, grad + eps * Qw
         # Hessian of the Lagrangian: block diagonal, per point sigma*w_k, path multipliers and
         # the defects' (and terminal constraints') multipliers pulled back onto each point's xdot
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
@@ -329,10 +366,12 @@ class Collocation:
         rho = rho + ca.mtimes(ca.mtimes(ca.DM(Sel_a), lam_g[off:off + len(ia)]), ca.DM(last))
         # the mapped blocks' nonzeros, block after block, are the block diagonal's in its
         # column-major order: H is that vector with the block-diagonal pattern (no copies)
-        Hb = f_hess.map(n, par, 2)(V, lam_f * ca.DM(wq).T, lam_path, rho, R, *prm)
+        Hb = f_hess.map(n, *par)(V, lam_f * ca.DM(wq).T, lam_path, rho, R, *prm)
         H = ca.MX(ca.kron(ca.Sparsity.diag(n), f_hess.sparsity_out(0)), Hb.nz[:])
         if n_nodes:
             H = ca.diagcat(H, ca.DM(ca.Sparsity(nm * n_nodes, nm * n_nodes)))
+        if Q_rate is not None:
+            H = H + lam_f * eps * ca.triu(Q_rate)
         nlp = {"x": w, "p": p, "f": f, "g": g}
         functions = {
             "grad_f": ca.Function("grad_f", [w, p], [f_for_grad, grad], ["x", "p"], ["f", "grad_f_x"]),

@@ -95,6 +95,11 @@ class Objective:
     # trapezoidal defects leave node-to-node oscillations of these algebraic variables (and the
     # last node's excitation) undetermined by the paper's objective.
     regularization: float = field(default=1e-4, metadata=spec("1", ge=0, le=1.0))
+    # weight (s^2) of the integral of sum_i (du_i/dt)^2 dt added by the collocation with free
+    # excitations: it removes the node-to-node alternation of the excitations that the
+    # trapezoidal activation defects leave undetermined (kneeforce.ocp.collocation,
+    # Collocation.excitation_rate_matrix); 0 turns it off
+    excitation_rate_regularization: float = field(default=1e-6, metadata=spec("s^2", ge=0, le=1.0))
     # ``kneeforce track`` only: weight of the tracking term (kneeforce.ocp.objective.TrackingTerm),
     # weight x (the joint angles' mean squared error in rad^2 + the vertical ground force's mean
     # squared error in body weights^2, with --grf), beside the muscle-stress term(s) above

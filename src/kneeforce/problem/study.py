@@ -19,8 +19,10 @@ default, ``data/default_*.toml``)::
     [task.chair]            rising from a chair: height (m, the seat above the floor), and the seat
                             law's parameters (defaults and sources: data/default_chair.toml)
     [objective]             kind = "muscle_stress_squared" | "activation_squared" | "weighted_stress_squared",
-                            weights = { VAS = 2.0 }, regularization, tracking_weight (kneeforce track:
-                            the tracking term's weight, x the mean squared angle error in rad^2)
+                            weights = { VAS = 2.0 }, regularization, excitation_rate_regularization
+                            (s^2, the weight of the integral of sum (du/dt)^2 dt; 0 turns it off),
+                            tracking_weight (kneeforce track: the tracking term's weight, x the mean
+                            squared angle error in rad^2)
     [solver]                method, transcription, intervals, tolerance, max_iterations, ...
 
 Values use the same leaf format as the data files (a bare number in SI units, or
