@@ -23,16 +23,22 @@ def base():
     return solve(problem_from_mapping({"solver": {"intervals": N}}), static_along=False)
 
 
-def test_warm_resolve_after_a_strength_change(base):
-    stronger = problem_from_mapping({"model": {"muscles": {"VAS": {"strength_scale": 1.05}}},
-                                     "solver": {"intervals": N}})
+def test_warm_resolve_after_a_strength_change():
+    """The warm re-solve reaches the cold solve's optimum.  Both at a tolerance of 1e-9: at
+    the default 1e-6 a cold solve may stop 1e-5 (relative) above the optimum along the
+    problem's flat directions, where the warm start, starting at the optimum's neighbour,
+    stops closer to it; the comparison would test the cold solve's accuracy, not the warm
+    start."""
+    solver = {"intervals": N, "tolerance": 1e-9}
+    base = solve(problem_from_mapping({"solver": solver}), static_along=False)
+    stronger = problem_from_mapping({"model": {"muscles": {"VAS": {"strength_scale": 1.05}}}, "solver": solver})
     cold = solve(stronger, static_along=False)
     warm = solve(stronger, guess=base.raw, static_along=False)
     assert warm.stats["warm_start"] and not cold.stats["warm_start"]
     assert warm.stats["success"] and warm.stats["iterations"] < cold.stats["iterations"]
-    assert warm.raw.objective == pytest.approx(cold.raw.objective, rel=1e-6)
+    assert warm.raw.objective == pytest.approx(cold.raw.objective, rel=1e-8)
     assert warm.summary["peak_tibiofemoral_force_bw"] == pytest.approx(cold.summary["peak_tibiofemoral_force_bw"],
-                                                                       rel=1e-4)
+                                                                       rel=1e-6)
     # reproducible: the same warm start gives the same numbers
     again = solve(stronger, guess=base.raw, static_along=False)
     assert np.array_equal(again.raw.w, warm.raw.w)

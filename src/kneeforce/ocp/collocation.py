@@ -212,9 +212,11 @@ class Collocation:
         an input (kneeforce.ocp.compiled): compiled and cached when available, else CasADi's
         virtual machine's of the same graph.  Returns (f_val, f_jac, f_grad, f_hess), p."""
         from . import compiled
-        fm = self.formulation
-        how = {True: "sync", False: "off", None: None}[self.use_compiled]
-        pf = compiled.point_functions(fm.node, fm.x_layout.scale, fm.y_layout.scale, how)
+        pf = getattr(self, "_point", None)       # once per instance (warm_compatible, then build)
+        if pf is None:
+            fm = self.formulation
+            how = {True: "sync", False: "off", None: None}[self.use_compiled]
+            pf = self._point = compiled.point_functions(fm.node, fm.x_layout.scale, fm.y_layout.scale, how)
         self.compiled = pf if pf.compiled else None
         self._structure_key = pf.key
         self.n_path = pf.functions[0].size1_out(1)
