@@ -5,9 +5,9 @@
 (a) Collocation (trapezoidal, IPOPT) cold solves at 25, 50, 100, 200 mesh intervals; wall
     time includes building the NLP (stats["wall_time_s"]).
 (b) Static optimization of 101 frames along the N = 100 collocation motion (its 101 mesh
-    points): the NLPs (one frame, and the 101 frames batched in one) are built once (timed
-    separately, static_101_build_s); static_101_wall_s is the solve time: the batch, then
-    frame by frame the frames it could not solve (static_101_batched_frames: how many it did).
+    points): the per-frame NLP is built once (timed separately) and then solved frame by
+    frame (static_101_wall_s is the solve time; a frame without a static solution is
+    reported, and its failed attempts are part of the time).
 (c) The paper's method (kneeforce.ocp.shooting: excitation nodes, forward integration) on
     the same problem with the default shooting_nodes, under a wall-time budget, with the
     default gradient (solver.shooting_gradient = "sensitivity": exact Radau sensitivities,
@@ -336,14 +336,13 @@ def main(argv=None):
         Y = np.column_stack([np.interp(t101, r.t, r.y[:, i]) for i in range(r.y.shape[1])])
     t0 = time.perf_counter()
     so = StaticOptimizer(problem)
-    so.batch_solver(101)                        # the 101 frames' batched NLP (build)
     t1 = time.perf_counter()
-    static_ok, static_status, static_iters, static_batched = True, "Solve_Succeeded", None, None
+    static_ok, static_status, static_iters = True, "Solve_Succeeded", None
     try:
         L = so.formulation.x_layout, so.formulation.y_layout
         s = so.solve(t101, X[:, L[0]["z"]], X[:, L[0]["zd"]], Y[:, L[1]["zdd"]], x_k_guess=X[:, 3],
                      skip_failed=True)
-        static_iters, static_batched = s.stats["iterations"], s.stats["batched"]
+        static_iters = s.stats["iterations"]
         if s.stats["failed_frames"]:
             static_ok, static_status = False, f"frames without a static solution: {s.stats['failed_frames']}"
     except Exception as e:                      # noqa: BLE001  (reported, not hidden)
@@ -385,8 +384,7 @@ def main(argv=None):
         print(f"{'sweep cases/minute':>26}" + "".join(f"{sweep_cpm[p]:12.1f}" for p in paths))
     print()
     print(f"Static optimization, 101 frames: build {static_build:.2f} s, solve {static_solve:.2f} s "
-          f"({1000 * static_solve / 101:.1f} ms/frame, {static_iters} IPOPT iterations in all, {static_batched} "
-          f"frames solved in one batched NLP, {static_status})")
+          f"({1000 * static_solve / 101:.1f} ms/frame, {static_iters} IPOPT iterations in all, {static_status})")
     if shooting is not None:
         shooting["describe"]()
     out = {
@@ -401,7 +399,6 @@ def main(argv=None):
         "static_101_wall_s": static_solve,
         "static_101_build_s": static_build,
         "static_101_converged": static_ok,
-        "static_101_batched_frames": static_batched,
         "static_source_intervals": src_N,
     }
     out.update(shooting["keys"] if shooting is not None else {k: None for k in SHOOTING_KEYS})

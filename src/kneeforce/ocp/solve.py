@@ -84,8 +84,9 @@ def finish(problem: SquatToStandProblem, raw, t0: float, static_along: bool = Tr
                      raw["alpha"][:, 0], activation=raw["a"], excitation=raw["u"], meta=meta)
     static = quasistatic = None
     if static_along:
-        static = static_along_motion(problem, optimal)
-        quasistatic = quasistatic_along_motion(problem, optimal)
+        so = StaticOptimizer(problem)           # built once (and its batch), shared by both readings
+        static = static_along_motion(problem, optimal, so)
+        quasistatic = quasistatic_along_motion(problem, optimal, so)
     stats["total_wall_time_s"] = time.perf_counter() - t0
     sol = Solution(optimal, static, stats, raw, quasistatic=quasistatic)
     sol.summary = summarize(problem, sol)
@@ -109,22 +110,24 @@ def static_optimization(problem: SquatToStandProblem, t, z, zd=None, zdd=None, x
                   meta={"kind": "static_optimization", "stats": s.stats})
 
 
-def static_along_motion(problem: SquatToStandProblem, traj: Trajectory) -> Trajectory:
+def static_along_motion(problem: SquatToStandProblem, traj: Trajectory,
+                        optimizer: StaticOptimizer | None = None) -> Trajectory:
     """Static optimization frame by frame on an optimal-control motion: the joint angles,
     velocities and accelerations are the motion's; the muscle forces and the knee's
     contact location (x_k) are found anew (paper section 5).  A frame without a static
     solution is left out (NaN) and counted in the summary; the optimal-control result itself
     is not affected."""
     z, zd, zdd = coordinates(traj), coordinates(traj, "velocity"), coordinates(traj, "acceleration")
-    return static_optimization(problem, traj.time, z, zd, zdd, x_k_guess=traj["x_k_m"])
+    return static_optimization(problem, traj.time, z, zd, zdd, x_k_guess=traj["x_k_m"], optimizer=optimizer)
 
 
-def quasistatic_along_motion(problem: SquatToStandProblem, traj: Trajectory) -> Trajectory:
+def quasistatic_along_motion(problem: SquatToStandProblem, traj: Trajectory,
+                             optimizer: StaticOptimizer | None = None) -> Trajectory:
     """The quasi-static reading (the paper's Fig 5 caption: "the body placed in several
     positions and held in static equilibrium"): static optimization in each posture of the
     motion with zero velocities and accelerations.  Frames with no solution are NaN."""
     z = coordinates(traj)
-    out = static_optimization(problem, traj.time, z, x_k_guess=traj["x_k_m"])
+    out = static_optimization(problem, traj.time, z, x_k_guess=traj["x_k_m"], optimizer=optimizer)
     out.meta["kind"] = "quasistatic_optimization"
     return out
 

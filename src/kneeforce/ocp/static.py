@@ -68,9 +68,6 @@ class StaticSolution:
 
 #: weight of the exact (L1) penalty on force above the isometric bound in the elastic retry
 ELASTIC_PENALTY = 100.0
-#: a frame of a batch that did not converge is set aside when its scaled constraints are
-#: violated by more than this at the batch's last iterate
-BATCH_VIOLATION = 1e-6
 
 
 class StaticOptimizer:
@@ -103,13 +100,12 @@ class StaticOptimizer:
         self.p_layout = Layout([Block.of("angles", self.given, "rad", 1.0), Block.of("zd", Z_NAMES, "SI", 1.0),
                                 Block.of("zdd", Z_NAMES, "SI", 1.0)])
         obj, eq, upper, lower, n_ineq = self._frame(fm)
+        # common subexpressions merged before the solvers differentiate them (as the
+        # collocation's node, kneeforce.ocp.formulation.Formulation.node)
+        obj, eq, upper, lower = ca.cse([obj, eq, upper, lower])
         w, p, sl = self._w, self._p, ca.SX.sym("s", nm)
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.tol": tolerance,
                 "ipopt.mu_strategy": "adaptive", "ipopt.max_iter": 500, "ipopt.sb": "yes"}
-        self._opts = opts
-        self._frame_nlp = (obj, ca.vertcat(eq, upper, lower))
-        self._batches: dict[int, ca.Function] = {}
-        self.batch_parts: dict[int, tuple] = {}
         self.solver = ca.nlpsol("static_optimization", "ipopt",
                                 {"x": w, "p": p, "f": obj, "g": ca.vertcat(eq, upper, lower)}, opts)
         # the elastic retry's NLP is built on its first use (most runs never need it)
@@ -135,93 +131,6 @@ class StaticOptimizer:
             nlp, opts = self._elastic_nlp
             self._elastic = ca.nlpsol("static_optimization_elastic", "ipopt", nlp, opts)
         return self._elastic
-
-    def batch_solver(self, K: int) -> ca.Function:
-        """One NLP of K independent frames (built once per K): the frame's SX value and
-        derivative functions mapped over the frames, its Jacobian and Hessian block diagonal
-        (each the mapped blocks' nonzeros, in order, under the block-diagonal pattern)."""
-        solver = self._batches.get(K)
-        if solver is not None:
-            return solver
-        obj, g = self._frame_nlp
-        w, p = self._w, self._p
-        sig, lam = ca.SX.sym("sigma"), ca.SX.sym("lam", g.numel())
-        # common subexpressions merged (CasADi's cse): the virtual machine's cost is its
-        # instruction count (frame value 7.7k -> 3.1k, Jacobian 12.0k -> 4.6k, Hessian 23.0k -> 13.6k)
-        cse = {"cse": True}
-        f_val = ca.Function("frame", [w, p], [obj, g], cse)
-        f_jac = ca.Function("frame_jac", [w, p], [ca.jacobian(g, w)], cse)
-        f_grad = ca.Function("frame_grad", [w, p], [obj, ca.gradient(obj, w)], cse)
-        f_hess = ca.Function("frame_hess", [w, p, sig, lam], [ca.triu(ca.hessian(sig * obj + ca.dot(lam, g), w)[0])],
-                             cse)
-        nw, npar, ng = w.numel(), p.numel(), g.numel()
-        W, P = ca.MX.sym("w", nw * K), ca.MX.sym("p", npar * K)
-        Wm, Pm = ca.reshape(W, nw, K), ca.reshape(P, npar, K)
-        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", ng * K)
-        par = ("thread", 2)          # the frames are independent: two threads share them
-        o, gk = f_val.map(K, *par)(Wm, Pm)
-        o2, gr = f_grad.map(K, *par)(Wm, Pm)
-        blocks = ca.Sparsity.diag(K)
-        J = ca.MX(ca.kron(blocks, f_jac.sparsity_out(0)), f_jac.map(K, *par)(Wm, Pm).nz[:])
-        Hb = f_hess.map(K, *par)(Wm, Pm, lam_f, ca.reshape(lam_g, ng, K))
-        H = ca.MX(ca.kron(blocks, f_hess.sparsity_out(0)), Hb.nz[:])
-        functions = {
-            "grad_f": ca.Function("grad_f", [W, P], [ca.sum2(o2), ca.vec(gr)], ["x", "p"], ["f", "grad_f_x"]),
-            "jac_g": ca.Function("jac_g", [W, P], [ca.vec(gk), J], ["x", "p"], ["g", "jac_g_x"]),
-            "hess_lag": ca.Function("hess_lag", [W, P, lam_f, lam_g], [H], ["x", "p", "lam_f", "lam_g"],
-                                    ["triu_hess_gamma_x_x"]),
-        }
-        nlp = {"x": W, "p": P, "f": ca.sum2(o), "g": ca.vec(gk)}
-        solver = ca.nlpsol("static_optimization_frames", "ipopt", nlp, {**self._opts, **functions, "calc_lam_p": False})
-        self._batches[K] = solver
-        self.batch_parts[K] = (nlp, functions)      # kept for the derivative test
-        return solver
-
-    def _solve_batch(self, z, vel, acc, x_k_guess) -> tuple[np.ndarray | None, np.ndarray, int]:
-        """All frames in one NLP (their problems are independent: one IPOPT run instead of K,
-        the per-call overhead paid once).  If it does not converge, the frames whose
-        constraints its last iterate violates are set aside (replaced in the batch by a copy
-        of another frame, so the same NLP serves) and the rest solved again from the same
-        start; the frames set aside are then solved one by one (elastic retry, failures
-        named) by the caller.  Returns (W (K, w) scaled or None, frames set aside (K,) bool,
-        IPOPT iterations)."""
-        K = z.shape[0]
-        gi = [Z_NAMES.index(n) for n in self.given]
-        i_phi = Z_NAMES.index("phi_k")
-        ifree = [Z_NAMES.index(n) for n in self.free_angles]
-        w0 = np.array([self.guess(z[k, i_phi], x_k_guess[k], z[k, ifree]) for k in range(K)])
-        p = np.array([np.r_[z[k, gi], vel[k], acc[k]] for k in range(K)])
-        solver = self.batch_solver(K)
-        bounds = dict(lbx=np.tile(self.lbw, K), ubx=np.tile(self.ubw, K),
-                      lbg=np.tile(self.lbg, K), ubg=np.tile(self.ubg, K))
-        aside = np.zeros(K, bool)
-        iterations = 0
-        for attempt in range(2):
-            sol = solver(x0=w0.ravel(), p=p.ravel(), **bounds)
-            st = solver.stats()
-            iterations += int(st.get("iter_count", 0))
-            if st.get("success"):
-                break
-            g = np.array(sol["g"]).reshape(K, -1)
-            viol = np.max(np.maximum(self.lbg - g, 0) + np.maximum(g - self.ubg, 0), axis=1)
-            bad = (viol > BATCH_VIOLATION) & ~aside
-            if attempt == 1 or not bad.any() or bad.all():
-                return None, np.ones(K, bool), iterations
-            aside |= bad
-            stand_in = int(np.flatnonzero(~aside)[0])
-            w0[aside], p[aside] = w0[stand_in], p[stand_in]
-        W = np.array(sol["x"]).reshape(K, self.w_layout.size)
-        return W, aside, iterations
-
-    def _solution(self, t, z, vel, acc, W, excess, stats) -> StaticSolution:
-        parts = self.w_layout.split(W * self.w_layout.scale)
-        zs = z.copy()
-        zs[:, Z_NAMES.index(FREE_COORDINATE)] = parts["x_k"][:, 0]
-        for j, n in enumerate(self.free_angles):
-            zs[:, Z_NAMES.index(n)] = parts["angles"][:, j]
-        F = parts["f"] * self.formulation.F0
-        return StaticSolution(np.asarray(t, float), zs, vel, acc, F, parts["S"][:, 0], parts["alpha"][:, 0],
-                              stats, excess)
 
     def _z(self, angles, x_k, free_angles=None):
         """The coordinates z from the given ones, the free x_k and free angles (symbolic)."""
@@ -273,19 +182,13 @@ class StaticOptimizer:
         vel = np.atleast_2d(np.asarray(zd, float))
         acc = np.atleast_2d(np.asarray(zdd, float))
         K, nm = z.shape[0], self.n_muscles
-        W_batch, aside, iterations = None, np.ones(K, bool), 0
-        if K > 1 and x_k_guess is not None and np.all(np.isfinite(x_k_guess)):
-            W_batch, aside, iterations = self._solve_batch(z, vel, acc, np.asarray(x_k_guess, float))
         gi = [Z_NAMES.index(n) for n in self.given]
         i_phi = Z_NAMES.index("phi_k")
         W = np.zeros((K, self.w_layout.size))
         excess = np.zeros((K, nm))
-        w0, elastic_frames, failed_frames = None, [], []
+        iterations, w0, elastic_frames, failed_frames = 0, None, [], []
         ifree = [Z_NAMES.index(n) for n in self.free_angles]
         for k in range(K):
-            if not aside[k]:                 # solved in the batch
-                W[k] = W_batch[k]
-                continue
             if w0 is None or x_k_guess is not None:
                 w0 = self.guess(z[k, i_phi], None if x_k_guess is None else x_k_guess[k], z[k, ifree])
             p = np.r_[z[k, gi], vel[k], acc[k]]
@@ -313,10 +216,16 @@ class StaticOptimizer:
             W[k] = w0 = np.array(sol["x"]).ravel()
         stats = {"return_status": "Solve_Succeeded" if not failed_frames else "Some_Frames_Failed",
                  "success": not failed_frames, "iterations": iterations, "frames": K,
-                 "batched": int(K - aside.sum()),
                  "elastic_frames": elastic_frames, "failed_frames": failed_frames,
                  "max_bound_excess": float(np.nanmax(excess, initial=0.0))}
-        return self._solution(t, z, vel, acc, W, excess, stats)
+        parts = self.w_layout.split(W * self.w_layout.scale)
+        zs = z.copy()
+        zs[:, Z_NAMES.index(FREE_COORDINATE)] = parts["x_k"][:, 0]
+        for j, n in enumerate(self.free_angles):
+            zs[:, Z_NAMES.index(n)] = parts["angles"][:, j]
+        F = parts["f"] * self.formulation.F0
+        return StaticSolution(np.asarray(t, float), zs, vel, acc, F, parts["S"][:, 0], parts["alpha"][:, 0],
+                              stats, excess)
 
 
 def steady_activations(body, z, F_mt, alpha):
