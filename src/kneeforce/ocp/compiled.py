@@ -27,7 +27,7 @@ otherwise (the default, ``auto``) this run solves with the virtual machine, whic
 the same rewritten graph (the same numbers), and a missing library is compiled in a
 detached low-priority process started when this process ends, so a first run does not
 share the processor with the compiler (the rewritten graph itself costs the virtual machine
-about 0.3-0.4 s at 50 intervals: the structure key, the rewrite and the constants' loads);
+about 0.1-0.2 s at 50 intervals: the structure key, the rewrite and the constants' loads);
 ``KNEEFORCE_COMPILE=background`` starts that process at once.
 ``KNEEFORCE_CACHE_DIR`` sets the cache folder (default: the platform's user cache folder,
 ``platformdirs.user_cache_dir("kneeforce")``).  ``CC`` names the compiler (default ``cc``
