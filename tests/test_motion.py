@@ -167,23 +167,24 @@ def test_mixed_signs_refused(tmp_path, capsys):
     refused(capsys, ["analyze", str(f), "--convention", "gait2392", "--out", str(tmp_path / "o")], "both signs")
 
 
-def test_missing_coordinate_named(tmp_path, capsys):
-    cols = gait_columns()
-    del cols["hip_flexion_r"]
-    f = write_motion(tmp_path / "nohip.mot", cols)
-    refused(capsys, ["analyze", str(f), "--out", str(tmp_path / "o")], "hip_flexion_r")
-    cols = gait_columns()
-    del cols["knee_angle_r"]
-    f = write_motion(tmp_path / "noknee.mot", cols)
-    refused(capsys, ["analyze", str(f), "--out", str(tmp_path / "o")], "knee_angle")
+# the motion file is read by one reader for both commands (kneeforce track's refusals also in test_track)
+@pytest.mark.parametrize("command", ["analyze", "track"])
+def test_missing_coordinate_named(tmp_path, capsys, command):
+    for name, shown in (("hip_flexion_r", "hip_flexion_r"), ("knee_angle_r", "knee_angle"),
+                        ("ankle_angle_r", "ankle_angle_r")):
+        cols = gait_columns()
+        del cols[name]
+        f = write_motion(tmp_path / f"no_{name}.mot", cols)
+        refused(capsys, [command, str(f), "--out", str(tmp_path / "o")], shown)
 
 
-def test_non_monotonic_time_refused(tmp_path, capsys):
+@pytest.mark.parametrize("command", ["analyze", "track"])
+def test_non_monotonic_time_refused(tmp_path, capsys, command):
     cols = gait_columns()
     cols["time"] = cols["time"].copy()
     cols["time"][10] = cols["time"][8]
     f = write_motion(tmp_path / "time.mot", cols)
-    refused(capsys, ["analyze", str(f), "--out", str(tmp_path / "o")], "time must increase")
+    refused(capsys, [command, str(f), "--out", str(tmp_path / "o")], "time must increase")
 
 
 def test_nan_refused(tmp_path, capsys):

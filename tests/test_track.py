@@ -140,23 +140,7 @@ def test_track_an_opensim_gait2392_file(tmp_path):
 
 
 # -- refusals: one line, exit 2, nothing written -----------------------------------------
-
-
-
-
-def test_missing_coordinate_refused(tmp_path, capsys):
-    cols = gait_columns()
-    del cols["ankle_angle_r"]
-    f = write_motion(tmp_path / "noankle.mot", cols)
-    refused(capsys, ["track", str(f), "--out", str(tmp_path / "o")], "ankle_angle_r")
-
-
-def test_non_monotonic_time_refused(tmp_path, capsys):
-    cols = gait_columns()
-    cols["time"] = cols["time"].copy()
-    cols["time"][10] = cols["time"][8]
-    f = write_motion(tmp_path / "time.mot", cols)
-    refused(capsys, ["track", str(f), "--out", str(tmp_path / "o")], "time must increase")
+# (a missing coordinate and non-monotonic time: tests/test_motion.py, for both commands)
 
 
 def test_negative_tracking_weight_refused(tmp_path, capsys):

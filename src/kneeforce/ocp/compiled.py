@@ -254,8 +254,9 @@ def _generate(node: ca.Function, xsc, ysc, n_const: int, folder: Path) -> list[P
 
 def _eliminated(f: ca.Function) -> ca.Function:
     """``f`` with its common subexpressions merged (CasADi's ``cse``), for the C code only:
-    the SX derivatives repeat much of their work (on the default model the Hessian has 131k
-    instructions per point, 89k after elimination; the Jacobians 43.6k, 15.3k).  Merging
+    the SX derivatives of the (already merged) node still repeat some work (on the default
+    model the Hessian has 56.7k instructions per point, 52.4k after elimination; the
+    Jacobians 18.8k, 16.7k).  Merging
     identical expressions changes no operation, so the values stay those of the virtual
     machine's graph (tests/test_compiled.py)."""
     ins = f.sx_in()
