@@ -127,3 +127,31 @@ def test_serial_sweep_stops_promptly_and_keeps_its_case_files(tmp_path):
     assert "Traceback" not in err and "finished cases are kept" in err
     assert not (tmp_path / "sw" / "sweep.csv").exists()
     assert [q.name for q in (tmp_path / "sw" / "cases").iterdir()] == []
+
+
+@pytest.mark.parametrize("wrapped", [RuntimeError("Error calling __set_name__ on 'Field' instance"),
+                                     ValueError("an error CasADi made of the interrupt")])
+def test_an_interrupt_that_comes_out_wrapped_is_an_interrupt(monkeypatch, capsys, wrapped):
+    """A signal during a lazy import can surface as a RuntimeError (Python wraps exceptions from
+    __set_name__), or compiled code can turn it into its own error: once the signal was seen,
+    the command reports an interrupt (exit 130), not an internal error (exit 1)."""
+    import argparse
+
+    from kneeforce.cli import main
+    from kneeforce.io import folders
+
+    def handler(args):
+        folders.SIGNALLED.append(signal.SIGTERM)
+        raise wrapped
+
+    monkeypatch.setattr(folders, "SIGNALLED", [])
+    monkeypatch.setattr(main, "_quiet_after_interrupt", lambda: None)
+    monkeypatch.setattr(main, "_FINAL_SAID", [])
+    assert main._run(handler, argparse.Namespace(command="run")) == 130
+    err = capsys.readouterr().err
+    assert err.strip().splitlines()[-1] == "kneeforce run: interrupted; nothing was written"
+    assert "internal error" not in err
+    # without a signal the same error stays an internal error
+    monkeypatch.setattr(folders, "SIGNALLED", [])
+    assert main._run(lambda args: (_ for _ in ()).throw(wrapped), argparse.Namespace(command="run")) == 1
+    assert "internal error" in capsys.readouterr().err

@@ -225,6 +225,17 @@ def _after_the_end(signum, frame):
     _flag_interrupted(signum)
 
 
+def _report_interrupt(args) -> int:
+    """The last line of an interrupted command (what had been written, if anything); exit 130."""
+    _quiet_after_interrupt()
+    written = getattr(args, "written", None)
+    with _FINAL_LINE:     # the watchdog (_Watchdog.run) says it instead if its grace ran out
+        _FINAL_SAID.append(True)
+        _error(f"kneeforce {args.command}: interrupted; " + (
+            f"{written} had already been written completely" if written is not None else "nothing was written"))
+    return EXIT_INTERRUPTED
+
+
 def _run(handler, args) -> int:
     from ..io.folders import interrupted
     try:
@@ -239,13 +250,7 @@ def _run(handler, args) -> int:
         _error(f"kneeforce {args.command}: error: {e}")
         return EXIT_USAGE
     except KeyboardInterrupt:
-        _quiet_after_interrupt()
-        written = getattr(args, "written", None)
-        with _FINAL_LINE:     # the watchdog (_Watchdog.run) says it instead if its grace ran out
-            _FINAL_SAID.append(True)
-            _error(f"kneeforce {args.command}: interrupted; " + (
-                f"{written} had already been written completely" if written is not None else "nothing was written"))
-        return EXIT_INTERRUPTED
+        return _report_interrupt(args)
     except BrokenPipeError:
         return _stdout_closed()
     except OSError as e:
@@ -259,6 +264,11 @@ def _run(handler, args) -> int:
         return EXIT_USAGE
     except Exception as e:  # noqa: BLE001 -- never a traceback: one line, exit 1
         import os
+        if interrupted():
+            # the signal's KeyboardInterrupt came out wrapped: Python re-raises an exception from
+            # a descriptor's __set_name__ (a dataclass being created by a lazy import) as a
+            # RuntimeError, and compiled code may turn it into its own error
+            return _report_interrupt(args)
         if os.environ.get("KNEEFORCE_DEBUG"):
             raise
         text = f"{type(e).__name__}: {e}".replace("\n", " ")
