@@ -5,9 +5,11 @@
 (a) Collocation (trapezoidal, IPOPT) cold solves at 25, 50, 100, 200 mesh intervals; wall
     time includes building the NLP (stats["wall_time_s"]).
 (b) Static optimization of 101 frames along the N = 100 collocation motion (its 101 mesh
-    points): the per-frame NLP is built once (timed separately) and then solved frame by
-    frame (static_101_wall_s is the solve time; a frame without a static solution is
-    reported, and its failed attempts are part of the time).
+    points): the per-frame NLPs and every solver a frame may try (SQP first, IPOPT as the
+    fallback; kneeforce.ocp.static) are built once (timed separately), and then the frames
+    are solved one by one (static_101_wall_s is the solve time; elastic frames, frames
+    solved by IPOPT and frames without a static solution are reported, and every failed
+    attempt is part of the time).
 (c) The paper's method (kneeforce.ocp.shooting: excitation nodes, forward integration) on
     the same problem with the default shooting_nodes, under a wall-time budget, with the
     default gradient (solver.shooting_gradient = "sensitivity": exact Radau sensitivities,
@@ -336,6 +338,9 @@ def main(argv=None):
         Y = np.column_stack([np.interp(t101, r.t, r.y[:, i]) for i in range(r.y.shape[1])])
     t0 = time.perf_counter()
     so = StaticOptimizer(problem)
+    # the build: every solver a frame may try (kneeforce.ocp.static.StaticOptimizer.solve_frame)
+    for method, kind in (("sqp", "feasibility"), ("sqp", "elastic"), ("ipopt", "plain"), ("ipopt", "elastic")):
+        so.nlpsol(method, kind)
     t1 = time.perf_counter()
     static_ok, static_status, static_iters = True, "Solve_Succeeded", None
     try:
@@ -343,6 +348,8 @@ def main(argv=None):
         s = so.solve(t101, X[:, L[0]["z"]], X[:, L[0]["zd"]], Y[:, L[1]["zdd"]], x_k_guess=X[:, 3],
                      skip_failed=True)
         static_iters = s.stats["iterations"]
+        static_status = (f"{len(s.stats['elastic_frames'])} elastic frame(s), "
+                         f"{len(s.stats['ipopt_frames'])} solved by IPOPT, the rest by SQP")
         if s.stats["failed_frames"]:
             static_ok, static_status = False, f"frames without a static solution: {s.stats['failed_frames']}"
     except Exception as e:                      # noqa: BLE001  (reported, not hidden)
@@ -384,7 +391,7 @@ def main(argv=None):
         print(f"{'sweep cases/minute':>26}" + "".join(f"{sweep_cpm[p]:12.1f}" for p in paths))
     print()
     print(f"Static optimization, 101 frames: build {static_build:.2f} s, solve {static_solve:.2f} s "
-          f"({1000 * static_solve / 101:.1f} ms/frame, {static_iters} IPOPT iterations in all, {static_status})")
+          f"({1000 * static_solve / 101:.1f} ms/frame, {static_iters} iterations in all, {static_status})")
     if shooting is not None:
         shooting["describe"]()
     out = {

@@ -140,6 +140,7 @@ def summarize_analysis(problem, a: Analysis) -> dict:
         out[f"{r.key}_elastic_frames"] = len(st.get("elastic_frames", []))
         out[f"{r.key}_failed_frames"] = len(st.get("failed_frames", []))
         out[f"{r.key}_max_bound_excess"] = st.get("max_bound_excess", 0.0)
+        out[f"{r.key}_max_bound_deficit"] = st.get("max_bound_deficit", 0.0)
         for part in ("ligament", "gravity_inertia", "muscle"):
             out[f"{part}_share_of_contact_{r.key}"] = share(tr, part)
     if a.grf is not None:

@@ -67,13 +67,20 @@ def rest_state(fm: Formulation, posture, t: float = 0.0, optimizer: StaticOptimi
                          f"support ({e.stats.get('return_status')})",
                          {**e.stats, "infeasible": True, "phase": phase}) from None
     if sol.stats["elastic_frames"]:
-        excess = sol.bound_excess[0]
+        # at rest the fibres are isometric: a force outside the isometric bounds is not reachable
+        excess, deficit = sol.bound_excess[0], sol.bound_deficit[0]
         names = fm.body.muscle_names
         short = sorted(((float(excess[i]), names[i]) for i in range(len(names)) if excess[i] > 1e-6), reverse=True)
-        shown = ", ".join(f"{n} needs +{e:.2f} F0" for e, n in short)
-        raise Infeasible(f"the {phase} is beyond the muscles' capacity at full activation: {shown} above its "
-                         f"isometric force", {"return_status": "Infeasible_Posture", "infeasible": True,
-                                              "phase": phase, "saturated": {n: e for e, n in short}})
+        below = sorted(((float(deficit[i]), names[i]) for i in range(len(names)) if deficit[i] > 1e-6), reverse=True)
+        if short:
+            shown = ", ".join(f"{n} needs +{e:.2f} F0" for e, n in short)
+            message = f"the {phase} is beyond the muscles' capacity at full activation: {shown} above its isometric force"
+        else:
+            shown = ", ".join(f"{n} needs -{e:.2f} F0" for e, n in below)
+            message = (f"the {phase} needs less force than the muscles' passive and minimal active force: "
+                       f"{shown} below its isometric force at the minimum activation")
+        raise Infeasible(message, {"return_status": "Infeasible_Posture", "infeasible": True, "phase": phase,
+                                   "saturated": {n: e for e, n in short}, "below_minimum": {n: e for e, n in below}})
     a, u = steady_activations(fm.body, sol.z[0], sol.F_mt[0], sol.alpha[0])
     return RestState(sol.z[0], sol.F_mt[0], a, u, float(sol.S[0]), float(sol.alpha[0]), sol)
 

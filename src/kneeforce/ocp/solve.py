@@ -84,7 +84,7 @@ def finish(problem: SquatToStandProblem, raw, t0: float, static_along: bool = Tr
                      raw["alpha"][:, 0], activation=raw["a"], excitation=raw["u"], meta=meta)
     static = quasistatic = None
     if static_along:
-        so = StaticOptimizer(problem)           # built once (and its batch), shared by both readings
+        so = StaticOptimizer(problem)           # built once, shared by both readings
         static = static_along_motion(problem, optimal, so)
         quasistatic = quasistatic_along_motion(problem, optimal, so)
     stats["total_wall_time_s"] = time.perf_counter() - t0

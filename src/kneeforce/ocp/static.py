@@ -11,9 +11,14 @@ tibiofemoral contact, as in the paper), the toe torque S and the patella angle::
                (the force-length region: passive force included),
                compressive contact and the centre of pressure within the foot (options).
 
-The frames are independent: one small NLP is built once and solved per frame by IPOPT.
-Everything it shares with the optimal control problem (residuals, bounds, scales, objective
-terms) comes from :class:`~kneeforce.ocp.formulation.Formulation`.
+The frames are independent: one small NLP is built once and solved per frame.  Each frame is
+solved first by CasADi's SQP method (``sqpmethod``: exact Hessian convexified by eigenvalue
+clipping, the active-set QP solver ``qrqp``), which on this 11-variable problem needs about
+4 iterations and 1.3 ms; IPOPT (interior point), about 9 iterations and 6-7 ms, most of it
+IPOPT's fixed cost per call, is the fallback for a frame where SQP stops without converging.
+Both converge to the problem's own tolerance and agree to it (tests/test_static_solvers.py).
+Everything the NLP shares with the optimal control problem (residuals, bounds, scales,
+objective terms) comes from :class:`~kneeforce.ocp.formulation.Formulation`.
 """
 from __future__ import annotations
 
@@ -63,21 +68,72 @@ class StaticSolution:
     S: np.ndarray          # (K,) N m
     alpha: np.ndarray      # (K,) rad
     stats: dict
-    bound_excess: np.ndarray | None = None   # (K, n_muscles) F/F0 above the isometric bound (elastic frames)
+    bound_excess: np.ndarray | None = None   # (K, n_muscles) F/F0 above the isometric maximum (elastic frames)
+    bound_deficit: np.ndarray | None = None  # (K, n_muscles) F/F0 below the isometric minimum (elastic frames)
 
 
-#: weight of the exact (L1) penalty on force above the isometric bound in the elastic retry
+#: weight of the exact (L1) penalty on force outside the isometric bounds in the elastic retry
 ELASTIC_PENALTY = 100.0
+#: weight of the objective in the feasibility NLP (it only picks among the points of least slack)
+FEASIBILITY_OBJECTIVE_WEIGHT = 1e-4
+#: SQP iterations before the frame goes on to its next attempt (converged frames take 3-8)
+SQP_MAX_ITER = 50
+
+
+def _sqp(name, nlp, tolerance):
+    """CasADi's SQP method with the exact Hessian (convexified by clipping its eigenvalues,
+    so every QP is convex) and the dense active-set QP solver qrqp, all printing off."""
+    quiet = {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False}
+    return ca.nlpsol(name, "sqpmethod", nlp, {
+        "qpsol": "qrqp", "qpsol_options": quiet, "hessian_approximation": "exact",
+        "convexify_strategy": "eigen-clip", "max_iter": SQP_MAX_ITER, "tol_pr": tolerance, "tol_du": tolerance,
+        "print_time": False, "print_header": False, "print_iteration": False, "print_status": False,
+        "error_on_fail": False})
+
+
+def _ipopt(name, nlp, tolerance):
+    return ca.nlpsol(name, "ipopt", nlp, {
+        "ipopt.print_level": 0, "print_time": False, "ipopt.tol": tolerance, "ipopt.mu_strategy": "adaptive",
+        "ipopt.max_iter": 500, "ipopt.sb": "yes"})
+
+
+def _stats(solver) -> dict:
+    """The solver's statistics.  CasADi 3.7's sqpmethod cannot report them after some
+    failures (a QP step it gave up on leaves its return status unset, and ``stats()`` raises
+    "construction from null"); that is a failure to converge."""
+    try:
+        return solver.stats()
+    except RuntimeError as e:
+        return {"success": False, "return_status": f"no statistics ({str(e).splitlines()[-1].strip()})"}
 
 
 class StaticOptimizer:
     """One per-frame NLP, built once (SX, exact Hessian) and solved frame by frame with a
     warm start from the previous frame; frames are independent problems.
 
-    A frame whose isometric force-length bounds cannot be met (along an optimal-control motion
-    a fully activated fibre may be lengthening a little, and so exceed its isometric force) is
-    solved again in elastic mode: a slack s >= 0 on each upper bound with an exact L1 penalty.
-    Such frames are reported (``stats["elastic_frames"]``, ``bound_excess``), never hidden."""
+    A frame whose isometric bounds cannot be met is solved again in elastic mode: slacks
+    s >= 0 on each muscle's upper and lower bound with an exact L1 penalty.  Along a motion
+    (an optimal-control solution or a measured one) a fully activated fibre that lengthens
+    gives more than its isometric maximum, and a minimally activated one that shortens less
+    than its isometric minimum (force-velocity); a static reading cannot, so such a frame
+    would otherwise have no solution at all.  The optimal-control solution itself is a
+    feasible point of the elastic NLP, so along it every frame has one.  Elastic frames are
+    reported (``stats["elastic_frames"]``, ``bound_excess``, ``bound_deficit``), never hidden.
+
+    Attempts per frame (:meth:`solve_frame`), each to the same tolerance:
+
+    1. SQP on the plain NLP; most frames end here.
+    2. SQP on the feasibility NLP: the smallest total slack that meets the constraints (the
+       objective enters with a weight of 1e-4, which only picks among the feasible points).
+       No slack left: the plain NLP has feasible points, and IPOPT solves it from there.  A
+       positive slack is a stationary point of the bounds' violation, the evidence IPOPT's
+       restoration phase gives when it declares a problem infeasible: the frame is elastic.
+    3. The elastic NLP, SQP then IPOPT.  (Its penalty is exact only while the plain NLP's
+       bound multipliers stay below it; an objective with large weights can exceed it, which
+       is why a frame is never made elastic before step 2 found it has to be.)
+    4. When SQP did not converge in step 2, IPOPT on the plain NLP and then on the elastic one.
+
+    A frame is reported without a solution only when all of them fail."""
 
     def __init__(self, problem_or_formulation, tolerance=1e-8, free_angles: tuple[str, ...] = ()):
         """``free_angles``: joint angles found too (beside x_k), e.g. ("phi_k",) for the seated
@@ -86,6 +142,7 @@ class StaticOptimizer:
         fm = (problem_or_formulation if isinstance(problem_or_formulation, Formulation)
               else Formulation(problem_or_formulation))
         self.formulation = fm
+        self.tolerance = tolerance
         self.body = body = fm.body
         muscles = body.muscle_names
         self.n_muscles = nm = len(muscles)
@@ -103,15 +160,17 @@ class StaticOptimizer:
         # common subexpressions merged before the solvers differentiate them (as the
         # collocation's node, kneeforce.ocp.formulation.Formulation.node)
         obj, eq, upper, lower = ca.cse([obj, eq, upper, lower])
-        w, p, sl = self._w, self._p, ca.SX.sym("s", nm)
-        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.tol": tolerance,
-                "ipopt.mu_strategy": "adaptive", "ipopt.max_iter": 500, "ipopt.sb": "yes"}
-        self.solver = ca.nlpsol("static_optimization", "ipopt",
-                                {"x": w, "p": p, "f": obj, "g": ca.vertcat(eq, upper, lower)}, opts)
-        # the elastic retry's NLP is built on its first use (most runs never need it)
-        self._elastic_nlp = ({"x": ca.vertcat(w, sl), "p": p, "f": obj + ELASTIC_PENALTY * ca.sum1(sl),
-                              "g": ca.vertcat(eq, upper - sl, lower)}, opts)
-        self._elastic = None
+        w, p = self._w, self._p
+        s_up, s_lo = ca.SX.sym("s_up", nm), ca.SX.sym("s_lo", nm)
+        # the elastic and feasibility NLPs: lower = (the muscles' lower bounds, then the path inequalities)
+        ws, slack = ca.vertcat(w, s_up, s_lo), ca.sum1(s_up) + ca.sum1(s_lo)
+        g_elastic = ca.vertcat(eq, upper - s_up, lower + ca.vertcat(s_lo, ca.SX(n_ineq, 1)))
+        self._nlps = {"plain": {"x": w, "p": p, "f": obj, "g": ca.vertcat(eq, upper, lower)},
+                      "elastic": {"x": ws, "p": p, "f": obj + ELASTIC_PENALTY * slack, "g": g_elastic},
+                      "feasibility": {"x": ws, "p": p, "f": slack + FEASIBILITY_OBJECTIVE_WEIGHT * obj,
+                                      "g": g_elastic}}
+        self._solvers: dict[tuple[str, str], ca.Function] = {}
+        self.nlpsol("sqp")                  # every frame starts with it; the others are built on first use
         n_eq = eq.numel()
         self.lbg = np.r_[np.zeros(n_eq), -np.inf * np.ones(nm), np.zeros(nm + n_ineq)]
         self.ubg = np.r_[np.zeros(n_eq), np.zeros(nm), np.inf * np.ones(nm + n_ineq)]
@@ -124,13 +183,19 @@ class StaticOptimizer:
         self.lbw = self.w_layout.vector(lo) / scale
         self.ubw = self.w_layout.vector(hi) / scale
 
+    def nlpsol(self, method: str = "sqp", kind: str = "plain") -> ca.Function:
+        """The frame's solver: ``method`` "sqp" or "ipopt", on the "plain", "elastic" or
+        "feasibility" NLP (the class docstring), built once (most runs need only the plain SQP)."""
+        key = (method, kind)
+        if key not in self._solvers:
+            build = {"sqp": _sqp, "ipopt": _ipopt}[method]
+            self._solvers[key] = build(f"static_optimization_{kind}_{method}", self._nlps[kind], self.tolerance)
+        return self._solvers[key]
+
     @property
-    def elastic(self):
-        """The elastic-mode NLP (slack on the isometric upper bounds, exact L1 penalty)."""
-        if self._elastic is None:
-            nlp, opts = self._elastic_nlp
-            self._elastic = ca.nlpsol("static_optimization_elastic", "ipopt", nlp, opts)
-        return self._elastic
+    def solver(self) -> ca.Function:
+        """The plain NLP's IPOPT solver (the reference method)."""
+        return self.nlpsol("ipopt")
 
     def _z(self, angles, x_k, free_angles=None):
         """The coordinates z from the given ones, the free x_k and free angles (symbolic)."""
@@ -173,6 +238,45 @@ class StaticOptimizer:
         w = self.w_layout.vector(values)
         return w / self.w_layout.scale
 
+    def solve_frame(self, w0, p):
+        """One frame's attempts (the class docstring): returns (w, slack above, slack below,
+        stats of the attempt that converged, its method), or Nones and the last stats."""
+        n, nm = self.w_layout.size, self.n_muscles
+        lbx, ubx = np.r_[self.lbw, np.zeros(2 * nm)], np.r_[self.ubw, FORCE_BOUND * np.ones(2 * nm)]
+
+        def attempt(method, kind, x0):
+            solver = self.nlpsol(method, kind)
+            bounds = (self.lbw, self.ubw) if kind == "plain" else (lbx, ubx)
+            sol = solver(x0=x0, p=p, lbx=bounds[0], ubx=bounds[1], lbg=self.lbg, ubg=self.ubg)
+            st = _stats(solver)
+            return (np.array(sol["x"]).ravel() if st.get("success") else None), st
+
+        def result(x, st, method):
+            slack = x[n:] if x.size > n else np.zeros(2 * nm)
+            return x[:n], slack[:nm], slack[nm:], st, method
+
+        x, st = attempt("sqp", "plain", w0)
+        if x is not None:
+            return result(x, st, "sqp")
+        xf, st = attempt("sqp", "feasibility", np.r_[w0, np.zeros(2 * nm)])
+        if xf is not None and xf[n:].max() <= self.tolerance:
+            x, st = attempt("ipopt", "plain", xf[:n])      # it has feasible points: solve it
+            if x is not None:
+                return result(x, st, "ipopt")
+        elif xf is not None:                                # the bounds cannot be met: elastic
+            for method in ("sqp", "ipopt"):
+                x, st = attempt(method, "elastic", xf)
+                if x is not None:
+                    return result(x, st, method)
+        else:
+            x, st = attempt("ipopt", "plain", w0)
+            if x is not None:
+                return result(x, st, "ipopt")
+        x, st = attempt("ipopt", "elastic", np.r_[w0, np.zeros(2 * nm)])
+        if x is not None:
+            return result(x, st, "ipopt")
+        return None, None, None, st, None
+
     def solve(self, t, z, zd, zdd, x_k_guess=None, skip_failed=False) -> StaticSolution:
         """z, zd, zdd: (K, n_z) coordinates, velocities, accelerations (SI) of each frame; the
         x_k column of z is ignored (x_k is found; ``x_k_guess`` (K,) starts the search there,
@@ -185,39 +289,33 @@ class StaticOptimizer:
         gi = [Z_NAMES.index(n) for n in self.given]
         i_phi = Z_NAMES.index("phi_k")
         W = np.zeros((K, self.w_layout.size))
-        excess = np.zeros((K, nm))
-        iterations, w0, elastic_frames, failed_frames = 0, None, [], []
+        excess, deficit = np.zeros((K, nm)), np.zeros((K, nm))
+        iterations, w0, elastic_frames, failed_frames, ipopt_frames = 0, None, [], [], []
         ifree = [Z_NAMES.index(n) for n in self.free_angles]
         for k in range(K):
             if w0 is None or x_k_guess is not None:
                 w0 = self.guess(z[k, i_phi], None if x_k_guess is None else x_k_guess[k], z[k, ifree])
-            p = np.r_[z[k, gi], vel[k], acc[k]]
-            sol = self.solver(x0=w0, p=p, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg)
-            st = self.solver.stats()
-            if not st.get("success"):
-                # elastic retry: slack on the isometric upper bounds, exact L1 penalty
-                sol = self.elastic(x0=np.r_[w0, np.zeros(nm)], p=p, lbx=np.r_[self.lbw, np.zeros(nm)],
-                                   ubx=np.r_[self.ubw, FORCE_BOUND * np.ones(nm)], lbg=self.lbg, ubg=self.ubg)
-                st = self.elastic.stats()
-                if not st.get("success"):
-                    message = (f"static optimization did not converge at frame {k} "
-                               f"(t = {float(np.asarray(t)[k]):.3f} s): {st.get('return_status')}")
-                    if not skip_failed:
-                        raise OptimizationFailed(message, {"return_status": st.get("return_status"), "frame": k})
-                    failed_frames.append(k)          # no result for this frame: NaN, reported
-                    W[k] = np.nan
-                    excess[k] = np.nan
-                    continue
-                x = np.array(sol["x"]).ravel()
-                sol = {"x": x[:self.w_layout.size]}
-                excess[k] = x[self.w_layout.size:]
+            w, up, lo, st, method = self.solve_frame(w0, np.r_[z[k, gi], vel[k], acc[k]])
+            if w is None:
+                message = (f"static optimization did not converge at frame {k} "
+                           f"(t = {float(np.asarray(t)[k]):.3f} s): {st.get('return_status')}")
+                if not skip_failed:
+                    raise OptimizationFailed(message, {"return_status": st.get("return_status"), "frame": k})
+                failed_frames.append(k)          # no result for this frame: NaN, reported
+                W[k] = excess[k] = deficit[k] = np.nan
+                continue
+            if max(up.max(initial=0.0), lo.max(initial=0.0)) > self.tolerance:
                 elastic_frames.append(k)
+                excess[k], deficit[k] = up, lo
+            if method == "ipopt":
+                ipopt_frames.append(k)
             iterations += int(st.get("iter_count", 0))
-            W[k] = w0 = np.array(sol["x"]).ravel()
+            W[k] = w0 = w
         stats = {"return_status": "Solve_Succeeded" if not failed_frames else "Some_Frames_Failed",
                  "success": not failed_frames, "iterations": iterations, "frames": K,
-                 "elastic_frames": elastic_frames, "failed_frames": failed_frames,
-                 "max_bound_excess": float(np.nanmax(excess, initial=0.0))}
+                 "elastic_frames": elastic_frames, "failed_frames": failed_frames, "ipopt_frames": ipopt_frames,
+                 "max_bound_excess": float(np.nanmax(excess, initial=0.0)),
+                 "max_bound_deficit": float(np.nanmax(deficit, initial=0.0))}
         parts = self.w_layout.split(W * self.w_layout.scale)
         zs = z.copy()
         zs[:, Z_NAMES.index(FREE_COORDINATE)] = parts["x_k"][:, 0]
@@ -225,7 +323,7 @@ class StaticOptimizer:
             zs[:, Z_NAMES.index(n)] = parts["angles"][:, j]
         F = parts["f"] * self.formulation.F0
         return StaticSolution(np.asarray(t, float), zs, vel, acc, F, parts["S"][:, 0], parts["alpha"][:, 0],
-                              stats, excess)
+                              stats, excess, deficit)
 
 
 def steady_activations(body, z, F_mt, alpha):

@@ -103,6 +103,7 @@ def summarize(problem: SquatToStandProblem, sol: Solution) -> dict:
         out["static_elastic_frames"] = len(sst.get("elastic_frames", []))
         out["static_failed_frames"] = len(sst.get("failed_frames", []))
         out["static_max_bound_excess"] = sst.get("max_bound_excess", 0.0)
+        out["static_max_bound_deficit"] = sst.get("max_bound_deficit", 0.0)
         out["peak_tibiofemoral_force_static_bw"] = peak(st, "tibiofemoral_force_per_knee_bw")[0]
         out["peak_acl_force_static_bw"] = peak(st, "ACL_force_per_knee_bw")[0]
         out["ligament_share_of_contact_static"] = share(st, "ligament")

@@ -1,0 +1,150 @@
+"""Static optimization's solvers (kneeforce.ocp.static): the fast SQP path and IPOPT find the
+same optimum; the elastic mode relaxes both isometric bounds, so along an optimal-control
+motion (itself a feasible point of the elastic NLP) every frame has a solution, and the frames
+that need it are exactly those the plain NLP cannot solve."""
+import casadi as ca
+import numpy as np
+import pytest
+
+from kneeforce.model.skeleton import Z_NAMES
+from kneeforce.ocp import static as static_module
+from kneeforce.ocp.formulation import muscle_force_bound
+from kneeforce.ocp.solve import solve
+from kneeforce.ocp.static import StaticOptimizer
+from kneeforce.problem.study import problem_from_mapping
+from kneeforce.results.trajectory import coordinates
+
+N = 100                 # the benchmark's mesh (benchmarks/bench_solve.py)
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return problem_from_mapping({"solver": {"intervals": N}})
+
+
+@pytest.fixture(scope="module")
+def motion(problem):
+    tr = solve(problem, static_along=False).optimal
+    return tr, coordinates(tr), coordinates(tr, "velocity"), coordinates(tr, "acceleration")
+
+
+@pytest.fixture(scope="module")
+def optimizer(problem):
+    return StaticOptimizer(problem)
+
+
+@pytest.fixture(scope="module")
+def along(optimizer, motion):
+    tr, z, zd, zdd = motion
+    return optimizer.solve(tr.time, z, zd, zdd, x_k_guess=tr["x_k_m"], skip_failed=True)
+
+
+def _frame(optimizer, motion, k):
+    tr, z, zd, zdd = motion
+    gi = [Z_NAMES.index(n) for n in optimizer.given]
+    w0 = optimizer.guess(z[k, Z_NAMES.index("phi_k")], tr["x_k_m"][k])
+    return w0, np.r_[z[k, gi], zd[k], zdd[k]]
+
+
+def _violation(optimizer, g):
+    g = np.array(g).ravel()
+    return max(np.max(optimizer.lbg - g), np.max(g - optimizer.ubg))
+
+
+def test_sqp_and_ipopt_find_the_same_optimum(optimizer, motion, along):
+    """Frame by frame from the same start, against IPOPT at tolerance 1e-10 with its bounds
+    exact: the objective agrees to 1e-8 relative, the variables (scaled, order 1) to 1e-7,
+    and both meet the constraints.  (IPOPT's default relaxes every bound by 1e-8, and its
+    optimum then lies outside them by that much, 1e-7..3e-6 lower in objective.)"""
+    plain = [k for k in range(len(motion[0].time)) if k not in along.stats["elastic_frames"]]
+    assert len(plain) > 20
+    sqp = optimizer.nlpsol("sqp")
+    ipopt = ca.nlpsol("reference", "ipopt", optimizer._nlps["plain"], {
+        "ipopt.tol": 1e-10, "ipopt.bound_relax_factor": 0.0, "ipopt.mu_strategy": "adaptive",
+        "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False})
+    for k in plain[::7]:
+        w0, p = _frame(optimizer, motion, k)
+        args = dict(x0=w0, p=p, lbx=optimizer.lbw, ubx=optimizer.ubw, lbg=optimizer.lbg, ubg=optimizer.ubg)
+        a, b = sqp(**args), ipopt(**args)
+        assert sqp.stats()["success"] and ipopt.stats()["success"], k
+        assert float(a["f"]) == pytest.approx(float(b["f"]), rel=1e-8), k
+        np.testing.assert_allclose(np.array(a["x"]).ravel(), np.array(b["x"]).ravel(), atol=1e-7)
+        assert _violation(optimizer, a["g"]) < optimizer.tolerance and _violation(optimizer, b["g"]) < 1e-9
+
+
+def test_every_frame_along_the_optimal_control_motion_has_a_solution(along):
+    st = along.stats
+    assert st["success"] and st["failed_frames"] == [] and not np.isnan(along.F_mt).any()
+    # the SQP path converges on its own here: IPOPT is a fallback, not the rule
+    assert st["ipopt_frames"] == []
+
+
+def test_elastic_frames_are_those_without_a_plain_solution(optimizer, motion, along):
+    """Near standing the motion's shortening fibres give less than their isometric minimum
+    (force-velocity); IPOPT confirms that the plain NLP has no solution at those frames, and
+    the elastic solution lies below the minimum by exactly the reported deficit."""
+    elastic = along.stats["elastic_frames"]
+    assert elastic, "the default motion's last frames need the elastic mode (see the module docstring)"
+    assert along.stats["max_bound_excess"] == 0.0 and along.stats["max_bound_deficit"] > 1e-6
+    body = optimizer.body
+    for k in elastic:
+        w0, p = _frame(optimizer, motion, k)
+        optimizer.solver(x0=w0, p=p, lbx=optimizer.lbw, ubx=optimizer.ubw, lbg=optimizer.lbg, ubg=optimizer.ubg)
+        assert not optimizer.solver.stats()["success"], k
+        z, zd, alpha = along.z[k], along.zd[k], along.alpha[k]
+        l_MT = np.array(body.functions["mtu"](z, zd, alpha)[0]).ravel()
+        upper, lower = (np.array(v).ravel() for v in muscle_force_bound(body, l_MT, along.F_mt[k]))
+        assert np.max(upper) < 1e-8
+        # lower = F/F0 - isometric minimum: -deficit where relaxed, >= 0 elsewhere
+        np.testing.assert_allclose(np.minimum(lower, 0.0), -along.bound_deficit[k], atol=1e-8)
+    plain = [k for k in range(len(motion[0].time)) if k not in elastic]
+    assert np.all(along.bound_deficit[plain] == 0.0) and np.all(along.bound_excess == 0.0)
+
+
+def test_the_optimal_control_solution_is_a_feasible_point_of_the_elastic_nlp(optimizer, motion):
+    """The mechanism behind the previous test: with the motion's own forces the bounds'
+    violation is only on the lower side, and small."""
+    tr, z, zd, zdd = motion
+    body = optimizer.body
+    lowest = 0.0
+    for k in range(len(tr.time)):
+        F = np.array([tr[f"force_{m}_lumped_N"][k] for m in body.muscle_names])
+        l_MT = np.array(body.functions["mtu"](z[k], zd[k], np.radians(tr["patella_alpha_deg"][k]))[0]).ravel()
+        upper, lower = (np.array(v).ravel() for v in muscle_force_bound(body, l_MT, F))
+        assert np.max(upper) < 1e-6, k
+        lowest = min(lowest, np.min(lower))
+    assert -0.01 < lowest < 0.0
+
+
+def test_a_solver_without_statistics_counts_as_not_converged():
+    class Broken:
+        def stats(self):
+            raise RuntimeError("Error in Function::stats\nbasic_string: construction from null is not valid")
+    st = static_module._stats(Broken())
+    assert st["success"] is False and "construction from null" in st["return_status"]
+
+
+def test_a_frame_with_a_plain_solution_is_never_made_elastic():
+    """Standing with a heavily weighted ACL term: the elastic NLP's penalty is not exact there
+    (relaxing the lower bounds by 0.007 F0 would lower the objective from 5.86 to 3.32), and
+    SQP does not converge on the plain NLP from the standard start.  The feasibility step
+    finds that the bounds can be met, so the frame is solved plain, by IPOPT, to IPOPT's own
+    optimum."""
+    from kneeforce.problem.definition import posture_z
+    problem = problem_from_mapping({"objective": {"term": [
+        {"kind": "muscle_stress_squared", "weight": 1.0},
+        {"kind": "ligament_force_squared", "ligament": "ACL", "weight": 50.0}]}})
+    so = StaticOptimizer(problem)
+    z = np.asarray(posture_z(problem.task.final, 0.0), float)[None, :]
+    s = so.solve([0.0], z, 0 * z, 0 * z)
+    assert s.stats["success"] and s.stats["elastic_frames"] == [] and s.stats["max_bound_deficit"] == 0.0
+    assert s.stats["ipopt_frames"] == [0]
+    gi = [Z_NAMES.index(n) for n in so.given]
+    w0, p = so.guess(z[0, Z_NAMES.index("phi_k")]), np.r_[z[0, gi], np.zeros(2 * len(Z_NAMES))]
+    bounds = dict(p=p, lbx=so.lbw, ubx=so.ubw, lbg=so.lbg, ubg=so.ubg)
+    so.nlpsol("sqp")(x0=w0, **bounds)
+    assert not so.nlpsol("sqp").stats()["success"], "the feasibility step is not exercised here any more"
+    ref = so.solver(x0=w0, **bounds)
+    assert so.solver.stats()["success"]
+    F_ref = np.array(ref["x"]).ravel()[so.w_layout["f"]] * so.formulation.F0
+    np.testing.assert_allclose(s.F_mt[0], F_ref, rtol=1e-5, atol=1e-3)
