@@ -72,23 +72,25 @@ class Body:
         self.heel_x = float(sk.heel[0] - sk.mtp[0])
 
     # -- musculotendon paths ----------------------------------------------------------------
-    def path_points(self, q, name):
-        """Ground positions of a muscle's path points (the patella part excluded)."""
-        f = self.skeleton.frames(q)
+    def path_points(self, q, name, frames=None):
+        """Ground positions of a muscle's path points (the patella part excluded); ``frames``:
+        the segment frames at q, when the caller has them."""
+        f = self.skeleton.frames(q) if frames is None else frames
         pts = [self.skeleton.to_ground(f[seg], p) for seg, p in self.paths[name]]
         if self.through_patella[name]:
             pts.append(self.skeleton.to_ground(f["thigh"], self.knee.params.knee.patella.quadriceps_via))
         return pts
 
-    def muscle_length(self, q, alpha, name):
+    def muscle_length(self, q, alpha, name, frames=None):
         """Musculotendon length l_MT (m): polyline through the path points, then (quadriceps)
         from the femoral via point over the trochlea to the patella's superior pole."""
-        pts = self.path_points(q, name)
+        frames = self.skeleton.frames(q) if frames is None else frames
+        pts = self.path_points(q, name, frames)
         wrap = self.wraps.get(name)
         L = 0
         for i, (a, b) in enumerate(zip(pts[:-1], pts[1:])):
             if wrap is not None and i == wrap[3]:
-                centre = self.skeleton.to_ground(self.skeleton.frames(q)[wrap[0]], wrap[1])
+                centre = self.skeleton.to_ground(frames[wrap[0]], wrap[1])
                 L = L + pl.circle_wrap(a, b, centre, wrap[2])[0]
             else:
                 L = L + pl.norm(pl.sub(b, a))
@@ -98,7 +100,18 @@ class Body:
         return L
 
     def muscle_lengths(self, q, alpha):
-        return ca.vertcat(*[self.muscle_length(q, alpha, n) for n in self.muscle_names])
+        """l_MT of every actuator (m, n_muscles x 1) at q (any CasADi argument)."""
+        return self._muscle_lengths(q, alpha)
+
+    @cached_property
+    def _muscle_lengths(self) -> ca.Function:
+        """The muscle lengths built once on symbols, with the segment frames shared by every
+        path; the equations of motion, the kinematics and the moment arms call it (building
+        the graph in Python three times cost about 0.1 s of every solve's set-up)."""
+        q, alpha = self.symbols["q"], self.symbols["alpha"]
+        frames = self.skeleton.frames(q)
+        return ca.Function("l_MT", [q, alpha],
+                           [ca.vertcat(*[self.muscle_length(q, alpha, n, frames) for n in self.muscle_names])])
 
     # -- generalized forces on q -------------------------------------------------------------
     def ligament_forces(self, q):

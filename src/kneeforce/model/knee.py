@@ -66,12 +66,15 @@ class KneeModel:
     def bundle_length(self, bundle: LigamentBundle, x_k, phi_k, y_k=None):
         return self._segment_length(bundle.femur, bundle.tibia, x_k, phi_k, y_k)
 
-    def bundle_strain(self, bundle: LigamentBundle, x_k, phi_k, y_k=None):
-        return self.bundle_length(bundle, x_k, phi_k, y_k) / bundle.slack_length - 1.0
+    def bundle_strain(self, bundle: LigamentBundle, x_k, phi_k, y_k=None, length=None):
+        """Strain (1); ``length``: the bundle's length at (x_k, phi_k), when the caller has it."""
+        L = self.bundle_length(bundle, x_k, phi_k, y_k) if length is None else length
+        return L / bundle.slack_length - 1.0
 
-    def bundle_force(self, bundle: LigamentBundle, x_k, phi_k, y_k=None):
-        """Tension (N), Blankevoort law."""
-        return blankevoort_force(self.bundle_strain(bundle, x_k, phi_k, y_k), bundle.stiffness, self.eps_t)
+    def bundle_force(self, bundle: LigamentBundle, x_k, phi_k, y_k=None, strain=None):
+        """Tension (N), Blankevoort law; ``strain``: the bundle's strain, when the caller has it."""
+        e = self.bundle_strain(bundle, x_k, phi_k, y_k) if strain is None else strain
+        return blankevoort_force(e, bundle.stiffness, self.eps_t)
 
     def bundle_direction_on_femur(self, bundle: LigamentBundle, x_k, phi_k):
         """Unit vector (tibia frame) along which the bundle pulls the femur."""
@@ -175,13 +178,14 @@ class KneeModel:
     def functions(self) -> dict[str, ca.Function]:
         """CasADi Functions of the symbolic definitions above, for fast numeric use."""
         x, f = ca.SX.sym("x_k"), ca.SX.sym("phi_k")
-        out = {}
-        out["ligament_forces"] = ca.Function(
-            "ligament_forces", [x, f], [ca.vertcat(*[self.bundle_force(b, x, f) for b in self.bundles])])
-        out["ligament_strains"] = ca.Function(
-            "ligament_strains", [x, f], [ca.vertcat(*[self.bundle_strain(b, x, f) for b in self.bundles])])
-        out["ligament_lengths"] = ca.Function(
-            "ligament_lengths", [x, f], [ca.vertcat(*[self.bundle_length(b, x, f) for b in self.bundles])])
+        # each bundle's length is built once and reused (bundle_strain and bundle_force would
+        # rebuild it: a third of this set-up)
+        lengths = [self.bundle_length(b, x, f) for b in self.bundles]
+        strains = [self.bundle_strain(b, x, f, length=L) for L, b in zip(lengths, self.bundles)]
+        forces = [self.bundle_force(b, x, f, strain=e) for e, b in zip(strains, self.bundles)]
+        out = {"ligament_forces": ca.Function("ligament_forces", [x, f], [ca.vertcat(*forces)]),
+               "ligament_strains": ca.Function("ligament_strains", [x, f], [ca.vertcat(*strains)]),
+               "ligament_lengths": ca.Function("ligament_lengths", [x, f], [ca.vertcat(*lengths)])}
         out["ligament_generalized"] = ca.Function(
             "ligament_generalized", [x, f], [self.ligament_generalized_forces(x, f)])
         return out
