@@ -88,7 +88,10 @@ def _sqp(name, nlp, tolerance):
         "qpsol": "qrqp", "qpsol_options": quiet, "hessian_approximation": "exact",
         "convexify_strategy": "eigen-clip", "max_iter": SQP_MAX_ITER, "tol_pr": tolerance, "tol_du": tolerance,
         "print_time": False, "print_header": False, "print_iteration": False, "print_status": False,
-        "error_on_fail": False})
+        "error_on_fail": False,
+        # a trial step that leaves the model's domain (a NaN) fails the attempt, which the next
+        # one takes over; CasADi's warning about it is not for the user
+        "show_eval_warnings": False})
 
 
 def _ipopt(name, nlp, tolerance):
