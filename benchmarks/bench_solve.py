@@ -9,7 +9,9 @@
     fallback; kneeforce.ocp.static) are built once (timed separately), and then the frames
     are solved one by one (static_101_wall_s is the solve time; elastic frames, frames
     solved by IPOPT and frames without a static solution are reported, and every failed
-    attempt is part of the time).
+    attempt is part of the time).  Beside it, the same frames by IPOPT alone
+    (static_101_wall_s_ipopt: the plain NLP, then the elastic one), and the largest force
+    difference between the two.
 (c) The paper's method (kneeforce.ocp.shooting: excitation nodes, forward integration) on
     the same problem with the default shooting_nodes, under a wall-time budget, with the
     default gradient (solver.shooting_gradient = "sensitivity": exact Radau sensitivities,
@@ -197,6 +199,31 @@ def run_shooting(args, problem, col, budget, sh_iters, tol):
     return {"keys": keys, "describe": describe_all}
 
 
+def static_frames_by_ipopt(so, z, zd, zdd, x_k, F_sqp) -> dict:
+    """The static frames solved by IPOPT alone, from the same starts as
+    StaticOptimizer.solve: the plain NLP, then the elastic one; the side-by-side figure of (b)."""
+    from kneeforce.model.skeleton import Z_NAMES
+    from kneeforce.ocp.formulation import FORCE_BOUND
+    gi, i_phi = [Z_NAMES.index(n) for n in so.given], Z_NAMES.index("phi_k")
+    nm, n = so.n_muscles, so.w_layout.size
+    lbx, ubx = np.r_[so.lbw, np.zeros(2 * nm)], np.r_[so.ubw, FORCE_BOUND * np.ones(2 * nm)]
+    failed, diff = 0, 0.0
+    t0 = time.perf_counter()
+    for k in range(len(z)):
+        w0, p = so.guess(z[k, i_phi], x_k[k]), np.r_[z[k, gi], zd[k], zdd[k]]
+        plain, elastic = so.nlpsol("ipopt"), so.nlpsol("ipopt", "elastic")
+        sol = plain(x0=w0, p=p, lbx=so.lbw, ubx=so.ubw, lbg=so.lbg, ubg=so.ubg)
+        if not plain.stats()["success"]:
+            sol = elastic(x0=np.r_[w0, np.zeros(2 * nm)], p=p, lbx=lbx, ubx=ubx, lbg=so.lbg, ubg=so.ubg)
+            if not elastic.stats()["success"]:
+                failed += 1
+                continue
+        if F_sqp is not None:
+            F = np.array(sol["x"]).ravel()[:n][so.w_layout["f"]] * so.formulation.F0
+            diff = max(diff, float(np.max(np.abs(F - F_sqp[k]))))
+    return {"wall_s": time.perf_counter() - t0, "failed": failed, "max_force_difference_N": diff}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="reduced run (under a minute)")
@@ -358,6 +385,11 @@ def main(argv=None):
     static_build, static_solve = t1 - t0, t2 - t1
     print(f"  static optimization, 101 frames along N={src_N}: build {static_build:.2f} s, "
           f"solve {static_solve:.2f} s ({static_status})", flush=True)
+    static_ipopt = static_frames_by_ipopt(so, X[:, L[0]["z"]], X[:, L[0]["zd"]], Y[:, L[1]["zdd"]], X[:, 3],
+                                          s.F_mt if static_ok else None)
+    print(f"  the same frames by IPOPT alone (plain, then elastic): {static_ipopt['wall_s']:.2f} s "
+          f"({static_ipopt['failed']} without a solution; forces against SQP's: "
+          f"{static_ipopt['max_force_difference_N']:.2g} N at most)", flush=True)
 
     # (c) shooting ------------------------------------------------------------------------------
     shooting = None if args.no_shooting else run_shooting(args, problem, col, budget, sh_iters, tol)
@@ -391,7 +423,8 @@ def main(argv=None):
         print(f"{'sweep cases/minute':>26}" + "".join(f"{sweep_cpm[p]:12.1f}" for p in paths))
     print()
     print(f"Static optimization, 101 frames: build {static_build:.2f} s, solve {static_solve:.2f} s "
-          f"({1000 * static_solve / 101:.1f} ms/frame, {static_iters} iterations in all, {static_status})")
+          f"({1000 * static_solve / 101:.1f} ms/frame, {static_iters} iterations in all, {static_status}); "
+          f"IPOPT alone {static_ipopt['wall_s']:.2f} s ({static_ipopt['wall_s'] / max(static_solve, 1e-9):.1f}x)")
     if shooting is not None:
         shooting["describe"]()
     out = {
@@ -404,6 +437,7 @@ def main(argv=None):
         "collocation_objective_eq29": {str(N): col[N]["stress_integral"] for N in meshes},
         "collocation_growth_exponent": growth,
         "static_101_wall_s": static_solve,
+        "static_101_wall_s_ipopt": static_ipopt["wall_s"],
         "static_101_build_s": static_build,
         "static_101_converged": static_ok,
         "static_source_intervals": src_N,
