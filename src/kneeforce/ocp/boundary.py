@@ -70,13 +70,14 @@ def rest_state(fm: Formulation, posture, t: float = 0.0, optimizer: StaticOptimi
         # at rest the fibres are isometric: a force outside the isometric bounds is not reachable
         excess, deficit = sol.bound_excess[0], sol.bound_deficit[0]
         names = fm.body.muscle_names
-        short = sorted(((float(excess[i]), names[i]) for i in range(len(names)) if excess[i] > 1e-6), reverse=True)
-        below = sorted(((float(deficit[i]), names[i]) for i in range(len(names)) if deficit[i] > 1e-6), reverse=True)
+        # (an elastic frame has a slack above the optimizer's tolerance: every one is named)
+        short = sorted(((float(excess[i]), names[i]) for i in range(len(names)) if excess[i] > so.tolerance), reverse=True)
+        below = sorted(((float(deficit[i]), names[i]) for i in range(len(names)) if deficit[i] > so.tolerance), reverse=True)
         if short:
-            shown = ", ".join(f"{n} needs +{e:.2f} F0" for e, n in short)
+            shown = ", ".join(f"{n} needs +{e:.2g} F0" for e, n in short)
             message = f"the {phase} is beyond the muscles' capacity at full activation: {shown} above its isometric force"
         else:
-            shown = ", ".join(f"{n} needs -{e:.2f} F0" for e, n in below)
+            shown = ", ".join(f"{n} needs -{e:.2g} F0" for e, n in below)
             message = (f"the {phase} needs less force than the muscles' passive and minimal active force: "
                        f"{shown} below its isometric force at the minimum activation")
         raise Infeasible(message, {"return_status": "Infeasible_Posture", "infeasible": True, "phase": phase,
