@@ -148,3 +148,32 @@ def test_a_frame_with_a_plain_solution_is_never_made_elastic():
     assert so.solver.stats()["success"]
     F_ref = np.array(ref["x"]).ravel()[so.w_layout["f"]] * so.formulation.F0
     np.testing.assert_allclose(s.F_mt[0], F_ref, rtol=1e-5, atol=1e-3)
+
+
+def test_a_rest_posture_below_the_isometric_minimum_is_infeasible_and_names_the_muscles(problem):
+    """At rest the fibres are isometric, so an elastic rest frame is a posture the model
+    cannot hold.  A deficit (less force than passive plus minimal activation give) names its
+    muscles as an excess does; slacks below the optimizer's tolerance are not listed."""
+    from kneeforce.ocp.boundary import Infeasible, rest_state
+    from kneeforce.ocp.formulation import Formulation
+
+    fm = Formulation(problem)
+    real = StaticOptimizer(fm)
+    names = fm.body.muscle_names
+    deficit = np.zeros((1, len(names)))
+    deficit[0, names.index("VAS")], deficit[0, names.index("HAMS")] = 0.023, 1e-10
+
+    class Elastic:
+        tolerance = real.tolerance
+
+        def solve(self, t, z, zd, zdd):
+            s = real.solve(t, z, zd, zdd)
+            s.stats["elastic_frames"] = [0]
+            s.bound_excess, s.bound_deficit = np.zeros_like(deficit), deficit
+            return s
+
+    with pytest.raises(Infeasible) as e:
+        rest_state(fm, problem.task.final, optimizer=Elastic(), phase="final standing posture")
+    assert "VAS needs -0.023 F0" in str(e.value) and "HAMS" not in str(e.value)
+    assert e.value.stats["below_minimum"] == {"VAS": 0.023} and e.value.stats["saturated"] == {}
+    assert e.value.stats["infeasible"] is True
