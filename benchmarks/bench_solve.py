@@ -203,10 +203,9 @@ def static_frames_by_ipopt(so, z, zd, zdd, x_k, F_sqp) -> dict:
     """The static frames solved by IPOPT alone, from the same starts as
     StaticOptimizer.solve: the plain NLP, then the elastic one; the side-by-side figure of (b)."""
     from kneeforce.model.skeleton import Z_NAMES
-    from kneeforce.ocp.formulation import FORCE_BOUND
     gi, i_phi = [Z_NAMES.index(n) for n in so.given], Z_NAMES.index("phi_k")
     nm, n = so.n_muscles, so.w_layout.size
-    lbx, ubx = np.r_[so.lbw, np.zeros(2 * nm)], np.r_[so.ubw, FORCE_BOUND * np.ones(2 * nm)]
+    lbx, ubx = so.variable_bounds("elastic")
     failed, diff = 0, 0.0
     t0 = time.perf_counter()
     for k in range(len(z)):

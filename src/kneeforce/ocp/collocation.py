@@ -193,7 +193,8 @@ class Collocation:
         in a chain that neither damps nor amplifies a node-to-node alternation (u_k = u +
         (-1)^k d); the objective does not see that mode, and its conditioning worsens with
         the mesh (IPOPT: 40, 69 and 121 iterations at 50, 100 and 200 intervals).  A small
-        weight on the excitations' rate removes the mode (31, 36 and 57 iterations) while the
+        weight on the excitations' rate removes the mode (31, 36 and 57 iterations when it was
+        added; the counts move by a few with the end states, README Benchmarks) while the
         paper's stress integral moves by 0.02-0.03 % (``objective.excitation_rate_regularization``)."""
         fm = self.formulation
         nv = self.nx + self.ny

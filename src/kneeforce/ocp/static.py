@@ -195,6 +195,14 @@ class StaticOptimizer:
             self._solvers[key] = build(f"static_optimization_{kind}_{method}", self._nlps[kind], self.tolerance)
         return self._solvers[key]
 
+    def variable_bounds(self, kind: str = "plain") -> tuple[np.ndarray, np.ndarray]:
+        """(lbx, ubx) of the "plain" NLP's scaled variables, or of the "elastic" and
+        "feasibility" NLPs' (those, then the slacks above and below, 0..FORCE_BOUND F/F0)."""
+        if kind == "plain":
+            return self.lbw, self.ubw
+        nm = self.n_muscles
+        return np.r_[self.lbw, np.zeros(2 * nm)], np.r_[self.ubw, FORCE_BOUND * np.ones(2 * nm)]
+
     @property
     def solver(self) -> ca.Function:
         """The plain NLP's IPOPT solver (the reference method)."""
@@ -245,12 +253,11 @@ class StaticOptimizer:
         """One frame's attempts (the class docstring): returns (w, slack above, slack below,
         stats of the attempt that converged, its method), or Nones and the last stats."""
         n, nm = self.w_layout.size, self.n_muscles
-        lbx, ubx = np.r_[self.lbw, np.zeros(2 * nm)], np.r_[self.ubw, FORCE_BOUND * np.ones(2 * nm)]
 
         def attempt(method, kind, x0):
             solver = self.nlpsol(method, kind)
-            bounds = (self.lbw, self.ubw) if kind == "plain" else (lbx, ubx)
-            sol = solver(x0=x0, p=p, lbx=bounds[0], ubx=bounds[1], lbg=self.lbg, ubg=self.ubg)
+            lbx, ubx = self.variable_bounds(kind)
+            sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
             st = _stats(solver)
             return (np.array(sol["x"]).ravel() if st.get("success") else None), st
 
