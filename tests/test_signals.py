@@ -155,3 +155,32 @@ def test_an_interrupt_that_comes_out_wrapped_is_an_interrupt(monkeypatch, capsys
     monkeypatch.setattr(folders, "SIGNALLED", [])
     assert main._run(lambda args: (_ for _ in ()).throw(wrapped), argparse.Namespace(command="run")) == 1
     assert "internal error" in capsys.readouterr().err
+
+
+def test_an_interrupt_python_cannot_raise_is_not_printed(monkeypatch, capsys):
+    """A signal during a weakref callback (importlib's module-lock cleanup) makes an
+    'Exception ignored ... Traceback' on stderr by default: once the signal is flagged it
+    is silent; any other unraisable exception, or an interrupt without a signal, is printed."""
+    import gc
+
+    from kneeforce.cli import main
+    from kneeforce.io import folders
+
+    class Raises:
+        def __init__(self, exc):
+            self.exc = exc
+
+        def __del__(self):
+            raise self.exc
+
+    def drop(exc):
+        Raises(exc)          # __del__ runs here; Python cannot propagate what it raises
+        gc.collect()
+        return capsys.readouterr().err
+
+    monkeypatch.setattr(sys, "unraisablehook", main._unraisable)
+    monkeypatch.setattr(folders, "SIGNALLED", [])
+    assert "KeyboardInterrupt" in drop(KeyboardInterrupt())     # no signal seen: reported
+    folders.SIGNALLED.append(signal.SIGTERM)
+    assert drop(KeyboardInterrupt()) == ""
+    assert "a real defect" in drop(ValueError("a real defect"))

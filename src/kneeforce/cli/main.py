@@ -52,6 +52,22 @@ def _terminate(signum, frame):
     raise KeyboardInterrupt
 
 
+def _unraisable(unraisable) -> None:
+    """sys.unraisablehook: a signal's KeyboardInterrupt raised where Python cannot propagate
+    it (a weakref callback such as importlib's module-lock cleanup, a __del__) is printed by
+    default as 'Exception ignored ... Traceback'.  The signal is already flagged (io.folders),
+    so the solvers and writers stop at their next check and the watchdog ends the process
+    within its grace period: say nothing.  Every other unraisable exception is reported as
+    before."""
+    from ..io import folders
+    if isinstance(unraisable.exc_value, KeyboardInterrupt) and folders.SIGNALLED:
+        return
+    _DEFAULT_UNRAISABLE(unraisable)
+
+
+_DEFAULT_UNRAISABLE = sys.__unraisablehook__
+
+
 def _own_interrupts(args) -> bool:
     """A sweep on Dask stops on its own terms (it keeps its finished cases and shuts its
     cluster down; its main thread only waits for results): no watchdog.  A serial sweep
@@ -177,6 +193,8 @@ def _main(argv=None) -> int:
             signal.signal(signal.SIGTERM, _terminate)
         if signal.getsignal(signal.SIGINT) in (signal.default_int_handler, _after_the_end):
             signal.signal(signal.SIGINT, _terminate)
+        if sys.unraisablehook is sys.__unraisablehook__:
+            sys.unraisablehook = _unraisable
     parser, commands = build_parser()
     args = parser.parse_args(argv)
     if args.version:
