@@ -205,15 +205,15 @@ def static_frames_by_ipopt(so, z, zd, zdd, x_k, F_sqp) -> dict:
     from kneeforce.model.skeleton import Z_NAMES
     gi, i_phi = [Z_NAMES.index(n) for n in so.given], Z_NAMES.index("phi_k")
     nm, n = so.n_muscles, so.w_layout.size
-    lbx, ubx = so.variable_bounds("elastic")
+    (lbx, ubx), (lbx_e, ubx_e) = so.variable_bounds("plain"), so.variable_bounds("elastic")
+    plain, elastic = so.nlpsol("ipopt"), so.nlpsol("ipopt", "elastic")
     failed, diff = 0, 0.0
     t0 = time.perf_counter()
     for k in range(len(z)):
         w0, p = so.guess(z[k, i_phi], x_k[k]), np.r_[z[k, gi], zd[k], zdd[k]]
-        plain, elastic = so.nlpsol("ipopt"), so.nlpsol("ipopt", "elastic")
-        sol = plain(x0=w0, p=p, lbx=so.lbw, ubx=so.ubw, lbg=so.lbg, ubg=so.ubg)
+        sol = plain(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=so.lbg, ubg=so.ubg)
         if not plain.stats()["success"]:
-            sol = elastic(x0=np.r_[w0, np.zeros(2 * nm)], p=p, lbx=lbx, ubx=ubx, lbg=so.lbg, ubg=so.ubg)
+            sol = elastic(x0=np.r_[w0, np.zeros(2 * nm)], p=p, lbx=lbx_e, ubx=ubx_e, lbg=so.lbg, ubg=so.ubg)
             if not elastic.stats()["success"]:
                 failed += 1
                 continue

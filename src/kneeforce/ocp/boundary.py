@@ -71,8 +71,10 @@ def rest_state(fm: Formulation, posture, t: float = 0.0, optimizer: StaticOptimi
         excess, deficit = sol.bound_excess[0], sol.bound_deficit[0]
         names = fm.body.muscle_names
         # (an elastic frame has a slack above the optimizer's tolerance: every one is named)
-        short = sorted(((float(excess[i]), names[i]) for i in range(len(names)) if excess[i] > so.tolerance), reverse=True)
-        below = sorted(((float(deficit[i]), names[i]) for i in range(len(names)) if deficit[i] > so.tolerance), reverse=True)
+        def named(slack):
+            return sorted(((float(s), n) for s, n in zip(slack, names) if s > so.tolerance), reverse=True)
+
+        short, below = named(excess), named(deficit)
         if short:
             shown = ", ".join(f"{n} needs +{e:.2g} F0" for e, n in short)
             message = f"the {phase} is beyond the muscles' capacity at full activation: {shown} above its isometric force"

@@ -111,6 +111,7 @@ class Collocation:
         self.problem = problem
         self.use_compiled = compiled
         self.compiled = None
+        self._point = None          # the per-point functions, looked up once (_point_functions)
         self.formulation = fm = formulation if formulation is not None else Formulation(problem)
         self.body = problem.body
         self.ends = EndStates(fm)
@@ -213,11 +214,11 @@ class Collocation:
         an input (kneeforce.ocp.compiled): compiled and cached when available, else CasADi's
         virtual machine's of the same graph.  Returns (f_val, f_jac, f_grad, f_hess), p."""
         from . import compiled
-        pf = getattr(self, "_point", None)       # once per instance (warm_compatible, then build)
-        if pf is None:
+        if self._point is None:           # once per instance (warm_compatible, then build)
             fm = self.formulation
             how = {True: "sync", False: "off", None: None}[self.use_compiled]
-            pf = self._point = compiled.point_functions(fm.node, fm.x_layout.scale, fm.y_layout.scale, how)
+            self._point = compiled.point_functions(fm.node, fm.x_layout.scale, fm.y_layout.scale, how)
+        pf = self._point
         self.compiled = pf if pf.compiled else None
         self._structure_key = pf.key
         self.n_path = pf.functions[0].size1_out(1)

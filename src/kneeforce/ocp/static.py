@@ -134,7 +134,8 @@ class StaticOptimizer:
     3. The elastic NLP, SQP then IPOPT.  (Its penalty is exact only while the plain NLP's
        bound multipliers stay below it; an objective with large weights can exceed it, which
        is why a frame is never made elastic before step 2 found it has to be.)
-    4. When SQP did not converge in step 2, IPOPT on the plain NLP and then on the elastic one.
+    4. When SQP did not converge in step 2, IPOPT on the plain NLP from the frame's start.
+    5. Last, when nothing above converged, IPOPT on the elastic NLP from the frame's start.
 
     A frame is reported without a solution only when all of them fail."""
 
