@@ -110,9 +110,9 @@ def kneeforce_side(name: str, intervals: int, folder: Path) -> dict:
     body = problem.body
     model = folder / f"{name}.osim"
     model.write_text(model_text(problem, name=f"kneeforce_{name}"))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     sol = solve(problem, static_along=False)
-    call_s = time.perf_counter() - t0
+    call_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
     raw, stats = sol.raw, sol.raw.stats
     F0 = np.array([m.F0 for m in body.muscles])
     col = Collocation(problem)
@@ -131,7 +131,7 @@ def kneeforce_side(name: str, intervals: int, folder: Path) -> dict:
     initial["q"][beta] = initial["q"][names["phi_k"][0]]
     for j, m in enumerate(body.muscle_names):
         initial["f"][m], initial["a"][m] = float(raw["f"][0, j]), float(raw["a"][0, j])
-    final_z = col.ends.final_coordinates()
+    final_z = col.task.final_coordinates(fm)
     final = {names[z][0]: names[z][1] * v for z, v in final_z.items() if z in names}
     final[beta] = final[names["phi_k"][0]]
     bounds = {names[z][0]: list(coordinate_range(body, z)) for z in names}
@@ -162,7 +162,7 @@ def kneeforce_side(name: str, intervals: int, folder: Path) -> dict:
     tf = np.array([float(contact(raw["z"][i], raw["zd"][i], raw["zdd"][i], raw["f"][i] * F0, raw["S"][i],
                                  raw["alpha"][i])[0]) for i in range(len(raw.t))])
     per_knee_bw = 1.0 / (body.legs * body.person_weight)
-    kf = {"wall_time_s": stats["wall_time_s"], "call_s": call_s, "iterations": stats["iterations"],
+    kf = {"wall_time_s": stats["wall_time_s"], "call_s": call_s, "cpu_time_s": cpu_s, "iterations": stats["iterations"],
           "return_status": stats["return_status"], "compiled": stats.get("compiled"),
           "objective": stats["objective"], "stress_term": stats["objective_terms"]["muscle_stress_squared"],
           "peak_tibiofemoral_force_bw": float(tf.max() * per_knee_bw),
@@ -179,20 +179,28 @@ def moco_side(request: dict, timeout: float, folder: Path, name: str) -> dict:
     log, answer = folder / f"moco_{name}.log", folder / f"moco_{name}.json"
     answer.unlink(missing_ok=True)
     request = {**request, "answer": str(answer)}
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), os.times()
     with open(log, "w") as out:
         try:
             r = subprocess.run([opensim_python(), str(HERE / "moco_side.py")], input=json.dumps(request),
                                stdout=out, stderr=subprocess.STDOUT, text=True, timeout=timeout, cwd=folder)
         except subprocess.TimeoutExpired:
             return {"success": False, "status": f"timed out after {timeout:g} s", "process_s": timeout,
-                    "log": str(log), **ipopt_progress(log)}
-    got = {"process_s": time.perf_counter() - t0, "log": str(log)}
+                    "process_cpu_s": child_cpu_s(c0), "log": str(log), **ipopt_progress(log)}
+    got = {"process_s": time.perf_counter() - t0, "process_cpu_s": child_cpu_s(c0), "log": str(log)}
     if r.returncode != 0 or not answer.is_file():
         tail = log.read_text().strip().splitlines()[-5:]
         return {**got, "success": False, "status": f"moco_side.py exited {r.returncode}: {' | '.join(tail)}",
                 **ipopt_progress(log)}
     return {**got, **json.loads(answer.read_text())}
+
+
+def child_cpu_s(before) -> float:
+    """CPU time (user + system, s) of the child processes that ended since ``before`` (os.times()):
+    Moco's process.  On a loaded machine its wall time is inflated by the other processes; its
+    CPU time (one thread) is the number to compare with kneeforce's."""
+    now = os.times()
+    return (now.children_user - before.children_user) + (now.children_system - before.children_system)
 
 
 def ipopt_progress(log: Path) -> dict:
@@ -265,7 +273,7 @@ def run(args) -> dict:
               f"iterations; Moco (budget {args.timeout:g} s) ...", file=sys.stderr, flush=True)
         answer = moco_side(request, args.timeout, folder, name)
         moco = {k: answer.get(k) for k in ("success", "status", "iterations", "solver_wall_time_s", "wall_time_s",
-                                           "process_s", "objective", "objective_terms", "stress_term_trapezoid", "last_iteration",
+                                           "process_s", "process_cpu_s", "objective", "objective_terms", "stress_term_trapezoid", "last_iteration",
                                            "last_objective", "last_inf_pr", "last_inf_du")}
         if "time" in answer:
             bw = side["per_knee_bw"]
@@ -277,6 +285,8 @@ def run(args) -> dict:
         if moco.get("stress_term_trapezoid") and moco.get("success"):
             entry["objective_ratio_moco_over_kneeforce"] = moco["stress_term_trapezoid"] / kf["stress_term"]
             entry["wall_time_ratio_moco_over_kneeforce"] = moco["wall_time_s"] / kf["wall_time_s"]
+            if kf.get("cpu_time_s"):
+                entry["cpu_time_ratio_moco_over_kneeforce"] = moco["process_cpu_s"] / kf["cpu_time_s"]
         results[name] = entry
         print(table(name, entry), file=sys.stderr, flush=True)
     results["load_average_end"] = os.getloadavg()
@@ -293,6 +303,7 @@ def table(name: str, e: dict) -> str:
             ("last IPOPT iteration of an unfinished solve (its inf_pr)", "-",
              "-" if mo.get("last_iteration") is None else f"{mo['last_iteration']} ({mo['last_inf_pr']:.2g})"),
             ("wall time (s)", g(kf, "wall_time_s"), g(mo, "wall_time_s")),
+            ("CPU time (s; Moco: its whole process)", g(kf, "cpu_time_s"), g(mo, "process_cpu_s")),
             ("iterations", g(kf, "iterations"), g(mo, "iterations")),
             ("stress term, integral of sum (F/F0)^2 dt", g(kf, "stress_term", "{:.6g}"), g(mo, "stress_term_trapezoid", "{:.6g}")),
             ("objective with regularization", g(kf, "objective", "{:.6g}"), g(mo, "objective", "{:.6g}")),
@@ -305,7 +316,8 @@ def table(name: str, e: dict) -> str:
     w = max(len(r[0]) for r in rows)
     lines = [f"{name} knee", f"{'':{w}}  {'kneeforce':>14}  {'Moco':>14}"]
     lines += [f"{a:{w}}  {b:>14}  {c:>14}" for a, b, c in rows]
-    for k in ("objective_ratio_moco_over_kneeforce", "wall_time_ratio_moco_over_kneeforce"):
+    for k in ("objective_ratio_moco_over_kneeforce", "wall_time_ratio_moco_over_kneeforce",
+              "cpu_time_ratio_moco_over_kneeforce"):
         if k in e:
             lines.append(f"{k}: {e[k]:.4g}")
     return "\n".join(lines)
