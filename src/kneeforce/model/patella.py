@@ -30,6 +30,25 @@ import casadi as ca
 from . import planar as pl
 
 
+#: (m^2) the discriminant below which the ligament's reach (:func:`_root`) is continued
+DISCRIMINANT_MIN = 1e-6
+
+
+def _root(disc):
+    """sqrt(disc), the half-chord (m) of the ligament's circle about T on the face's line.  A
+    negative disc is a patella the ligament cannot reach (T farther than L_pl from that line: a
+    patella angle or a femur pose far from any equilibrium, where a solver's trial step goes);
+    sqrt would be NaN there, and the evaluation would fail (CasADi's "NaN detected").  Below
+    DISCRIMINANT_MIN (a 1 mm half-chord; at equilibrium it is about the ligament's length, 4 cm)
+    it is continued by sqrt(d0) exp((disc - d0) / (2 d0)), which meets sqrt with the same value
+    and slope and stays within (0, 1 mm]: the geometry is finite and once differentiable
+    everywhere, and unchanged wherever it exists.  Both branches are finite for every disc
+    (CasADi evaluates both)."""
+    d0 = DISCRIMINANT_MIN
+    return ca.if_else(disc >= d0, ca.sqrt(ca.fmax(disc, d0)),
+                      d0 ** 0.5 * ca.exp((ca.fmin(disc, d0) - d0) / (2.0 * d0)))
+
+
 class Patellofemoral:
     """Patella geometry in the femur frame; needs the knee joint (the femur's pose in the tibia
     frame, kneeforce.model.tibiofemoral or kneeforce.model.hinge) for T."""
@@ -52,7 +71,7 @@ class Patellofemoral:
         A = pl.sub(mid, tub)
         proj = pl.dot(A, axis)
         disc = proj * proj - pl.dot(A, A) + p.ligament_length ** 2
-        u = proj - ca.sqrt(disc)                      # contact -> inferior face distance
+        u = proj - _root(disc)                        # contact -> inferior face distance
         inferior = pl.sub(mid, pl.scale(u, axis))
         superior = pl.add(mid, pl.scale(p.length - u, axis))
         return {"axis": axis, "normal": normal, "contact": contact, "tuberosity": tub,
