@@ -75,6 +75,12 @@ ELASTIC_PENALTY = 100.0
 FEASIBILITY_OBJECTIVE_WEIGHT = 1e-4
 #: SQP iterations before the frame goes on to its next attempt (converged frames take 3-8)
 SQP_MAX_ITER = 50
+#: qrqp's active-set iterations per QP (its default is 1000).  A frame's QP has 17 variables and
+#: 25 constraints and qrqp solves it in 1-10 active-set changes; one it cannot solve (a
+#: degenerate active set near the solution) used all 1000, 5-80 ms, before the frame went on to
+#: IPOPT: on the 801 frames of the video squat of tests/data/recordings, 5.9 s of the SQP
+#: attempts' 6 s, against 1.5 s with this limit, every frame's outcome and solution unchanged
+QP_MAX_ITER = 100
 #: the residual actuators on the HAT, as trajectory columns: a force at the hip along the ground's
 #: x (anterior) and y (up), N, and a sagittal couple, N m (counter-clockwise seen from the right)
 RESIDUAL_COLUMNS = ("residual_force_x_N", "residual_force_y_N", "residual_moment_Nm")
@@ -100,14 +106,19 @@ def reserves(coordinates, free_angles=()) -> dict[str, str]:
 def _sqp(name, nlp, tolerance):
     """CasADi's SQP method with the exact Hessian (convexified by clipping its eigenvalues,
     so every QP is convex) and the dense active-set QP solver qrqp, all printing off."""
-    quiet = {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False}
+    quiet = {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False,
+             "max_iter": QP_MAX_ITER}
     return ca.nlpsol(name, "sqpmethod", nlp, {
         "qpsol": "qrqp", "qpsol_options": quiet, "hessian_approximation": "exact",
         "convexify_strategy": "eigen-clip", "max_iter": SQP_MAX_ITER, "tol_pr": tolerance, "tol_du": tolerance,
         "print_time": False, "print_header": False, "print_iteration": False, "print_status": False,
         "error_on_fail": False,
-        # a trial step that leaves the model's domain (a NaN) fails the attempt, which the next
-        # one takes over; CasADi's warning about it is not for the user
+        # a QP that qrqp cannot solve (a degenerate active set) leaves sqpmethod its unsolved
+        # point as the step, up to orders of magnitude beyond the variables' bounds (a contact
+        # location of 1.8 m, F/F0 of 6000: the fast sit-to-stand of tests/data/recordings), where
+        # the passive fibre force overflows; the attempt then fails and the next one takes over.
+        # Within the bounds every function of the NLP is finite (tests/test_static_domain.py);
+        # CasADi's warning about a point outside them is not for the user
         "show_eval_warnings": False})
 
 
