@@ -27,7 +27,8 @@ import tempfile
 import time
 from pathlib import Path
 
-RECORDINGS = Path(__file__).resolve().parent.parent / "tests" / "data" / "recordings"
+TESTS = Path(__file__).resolve().parent.parent / "tests"
+RECORDINGS = TESTS / "data" / "recordings"
 S6 = RECORDINGS / "opencap_subject6_expert1"
 WALK = RECORDINGS / "opensim_gait10dof_subject01_walk"
 #: name -> (motion, analyze's options): each recording with its ground force and scaled model where it has them
@@ -53,16 +54,6 @@ def timed(argv, env=None) -> dict:
     cpu = (after.children_user - before.children_user) + (after.children_system - before.children_system)
     return {"exit": r.returncode, "wall_s": round(wall, 2), "cpu_s": round(cpu, 2),
             "stderr_lines": [line for line in r.stderr.splitlines() if not line.startswith("kneeforce ")]}
-
-
-def window(src: Path, t0: float, t1: float, out: Path) -> Path:
-    """The rows of an OpenSim Storage file with t0 <= time <= t1, its nRows updated."""
-    lines = src.read_text().splitlines(keepends=True)
-    end = next(i for i, line in enumerate(lines) if line.strip().lower() == "endheader")
-    rows = [r for r in lines[end + 2:] if r.strip() and t0 - 1e-9 <= float(r.split()[0]) <= t1 + 1e-9]
-    head = [f"nRows={len(rows)}\n" if line.startswith("nRows=") else line for line in lines[:end + 1]]
-    out.write_text("".join(head + [lines[end + 1]] + rows))
-    return out
 
 
 def main(argv=None) -> int:
@@ -93,7 +84,9 @@ def main(argv=None) -> int:
                   + (f"   stderr: {r['stderr_lines'][:2]}" if r["stderr_lines"] else ""))
         if not args.no_track:
             t0, t1 = args.window
-            motion = window(TRACK_MOTION, t0, t1, Path(tmp) / "squat_window.mot")
+            sys.path.insert(0, str(TESTS))
+            from motion_files import motion_window        # the tests' window of a recording
+            motion = motion_window(TRACK_MOTION, t0, t1, Path(tmp) / "squat_window.mot")
             folder = root / "track_window"
             with tempfile.TemporaryDirectory() as cache:      # cold: no compiled derivatives
                 r = timed(["track", str(motion), *fig, "--out", str(folder), "--force", "-q"],

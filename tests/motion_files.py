@@ -1,5 +1,6 @@
 """Helpers shared by the measured-motion tests (test_motion, test_track): synthetic motion
-files in gait-model names, results summaries, and the one-line refusal check."""
+files in gait-model names, windows of real ones, results summaries, and the one-line refusal
+check."""
 from __future__ import annotations
 
 import json
@@ -18,6 +19,17 @@ def summary(folder):
 def write_motion(path, cols, in_degrees=True, name="Coordinates"):
     path.write_text(storage_text(name, cols, in_degrees))
     return path
+
+
+def motion_window(src, t0, t1, out):
+    """The rows of an OpenSim Storage file with t0 <= time <= t1 (s), as written, its nRows
+    updated (a window of a recording of tests/data/recordings; also benchmarks/bench_motion.py)."""
+    lines = Path(src).read_text().splitlines()
+    end = next(i for i, line in enumerate(lines) if line.strip().lower() == "endheader")
+    rows = [r for r in lines[end + 2:] if r.strip() and t0 - 1e-9 <= float(r.split()[0]) <= t1 + 1e-9]
+    head = [f"nRows={len(rows)}" if line.startswith("nRows=") else line for line in lines[:end + 2]]
+    Path(out).write_text("\n".join(head + rows) + "\n")
+    return Path(out)
 
 
 def gait_columns(n=60, rate=50.0, knee_sign=-1.0, flex_max=90.0, suffix="_r"):

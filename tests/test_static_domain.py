@@ -17,6 +17,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
+from motion_files import motion_window
 
 from kneeforce.analysis.motion_loads import load_motion, reading_optimizer
 from kneeforce.model import patella as patella_module
@@ -97,12 +98,7 @@ def test_analyze_of_a_sit_to_stand_prints_no_casadi_warning(tmp_path):
     knee flexion, then rising; the frames whose trial steps met the NaN) with the subject's
     model: every frame solved, nothing on stderr but kneeforce's own lines (CasADi's evaluation
     warnings are no longer switched off)."""
-    src = (SUBJECT6 / "STSFast1.mot").read_text().splitlines(keepends=True)
-    end = next(i for i, line in enumerate(src) if line.strip() == "endheader")
-    rows = src[end + 2:end + 2 + 61]
-    head = [f"nRows={len(rows)}\n" if line.startswith("nRows=") else line for line in src[:end + 1]]
-    motion = tmp_path / "sts.mot"
-    motion.write_text("".join(head + [src[end + 1]] + rows))
+    motion = motion_window(SUBJECT6 / "STSFast1.mot", 0.0, 0.6, tmp_path / "sts.mot")
     out = tmp_path / "analysis"
     r = subprocess.run([sys.executable, "-m", "kneeforce", "analyze", str(motion), "--subject",
                         str(SUBJECT6 / "hand_scaled.osim"), "--no-figures", "--out", str(out)],

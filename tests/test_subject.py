@@ -15,7 +15,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
-from motion_files import refused, summary
+from motion_files import motion_window, refused, summary
 
 from kneeforce.cli.main import main
 from kneeforce.config.parameters import load_model
@@ -312,13 +312,7 @@ def test_bad_study_subjects_refused(body, words):
 @pytest.fixture(scope="module")
 def window(tmp_path_factory):
     """0.5 s of subject 6's squats1 (from standing into the squat), as written."""
-    lines = SQUATS.read_text().splitlines()
-    end = next(i for i, line in enumerate(lines) if line.strip() == "endheader")
-    rows = [r for r in lines[end + 2:] if 2.3 - 1e-9 <= float(r.split()[0]) <= 2.8 + 1e-9]
-    head = [f"nRows={len(rows)}" if line.startswith("nRows") else line for line in lines[:end + 2]]
-    f = tmp_path_factory.mktemp("window") / "squats1_window.mot"
-    f.write_text("\n".join(head + rows) + "\n")
-    return f
+    return motion_window(SQUATS, 2.3, 2.8, tmp_path_factory.mktemp("window") / "squats1_window.mot")
 
 
 @pytest.fixture(scope="module")
