@@ -11,8 +11,9 @@ CPU time (the child's user + system time, os.times: on a shared, loaded machine 
 measures the load as much as the command), frames and frames per second (analyze), iterations
 (track), and the machine's load average before and after.  ``track`` runs cold: its compiled
 derivatives' cache (``KNEEFORCE_CACHE_DIR``) is a new empty folder, so nothing compiled by an
-earlier run is used (kneeforce.ocp.compiled; the default ``auto`` then solves with CasADi's
-virtual machine).  The window (default 1.70-3.20 s, OpenSim Moco's example window of the same
+earlier run is used, and it solves with CasADi's virtual machine as a first run does
+(kneeforce.ocp.compiled); ``KNEEFORCE_COMPILE=0`` keeps it from starting the background compile
+a first run leaves behind, which would load the machine during the next measurements.  The window (default 1.70-3.20 s, OpenSim Moco's example window of the same
 squat, 75 intervals at 50 per second) is cut from the video-based squat and written to a
 temporary file with the rows inside it.  The last line is one JSON object.  Not a test.
 """
@@ -90,7 +91,7 @@ def main(argv=None) -> int:
             folder = root / "track_window"
             with tempfile.TemporaryDirectory() as cache:      # cold: no compiled derivatives
                 r = timed(["track", str(motion), *fig, "--out", str(folder), "--force", "-q"],
-                          env={"KNEEFORCE_CACHE_DIR": cache})
+                          env={"KNEEFORCE_CACHE_DIR": cache, "KNEEFORCE_COMPILE": "0"})
             s = json.loads((folder / "summary.json").read_text()) if r["exit"] == 0 else {}
             r.update(window_s=[t0, t1], intervals=s.get("intervals"), iterations=s.get("iterations"),
                      solver_wall_s=s.get("wall_time_s"))
