@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from motion_files import gait_columns, motion_window, refused, summary, write_motion
+from motion_files import gait_columns, refused, summary, write_motion
 
 from kneeforce.cli.main import main
 from kneeforce.results.folder import load, load_problem, validate
@@ -248,29 +248,3 @@ def test_track_keeps_the_studys_chair(tmp_path):
     assert sol.summary["seat_off_time_s"] == pytest.approx(orig.summary["seat_off_time_s"], abs=0.03)
     assert sol.summary["peak_tibiofemoral_force_bw"] == pytest.approx(orig.summary["peak_tibiofemoral_force_bw"],
                                                                      rel=0.05)
-
-
-def test_initial_guess_is_the_analysis_reading_at_every_mesh_point(tmp_path):
-    """A 1.5 s window of the video squat of tests/data/recordings (OpenSim Moco's example
-    window, 75 intervals): the initial guess's muscle forces are those of analyze's
-    inverse-dynamics reading of the same motion (static optimization with residual and reserve
-    actuators) at every mesh point; on main, without the actuators, 48 of the 76 points had no
-    static solution and were interpolated between the others."""
-    from kneeforce.analysis.motion_loads import inverse_dynamics_reading
-    from kneeforce.analysis.motion_tracking import load_tracked_motion
-    from kneeforce.model import musculotendon as mt
-    from kneeforce.ocp.formulation import Formulation
-    from kneeforce.ocp.tasks.tracking import TrackingTask, tracking_problem
-    from kneeforce.problem.study import problem_from_mapping
-    video = Path(__file__).parent / "data" / "recordings" / "opencap_video_squats1" / "squats1_videoAndMocap.mot"
-    motion = motion_window(video, 1.70, 3.20, tmp_path / "window.mot")
-    base = problem_from_mapping({})
-    tm = load_tracked_motion(motion, coordinates=base.body.coordinates, body=base.body)
-    problem = tracking_problem(base, tm.reference, tm.intervals)
-    fm = Formulation(problem)
-    X, _ = TrackingTask(problem, tm.reference).initial_guess(fm, tm.reference.t)
-    f_guess = fm.x_layout.split(X)["f"]
-    reading = inverse_dynamics_reading(problem, tm.motion)
-    F = np.column_stack([reading[f"force_{m}_lumped_N"] for m in problem.body.muscle_names])
-    assert np.isfinite(F).all() and len(F) == 76
-    np.testing.assert_allclose(f_guess, mt.normalized_forces(problem.body.muscles, F), rtol=0, atol=1e-9)

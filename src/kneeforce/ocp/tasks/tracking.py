@@ -18,8 +18,7 @@ equilibrium, the path constraints), with three changes, all the task's:
   the rest.
 
 The initial guess is the measured motion with the muscle forces of static optimization along
-it (inverse dynamics, eq 33, with the residual and reserve actuators of ``kneeforce analyze``
-so that every frame has a solution), the activations that hold them isometrically and the
+it (inverse dynamics, eq 33), the activations that hold them isometrically and the
 excitations that hold those.
 """
 from __future__ import annotations
@@ -144,17 +143,11 @@ class TrackingTask(Task):
 
     def initial_guess(self, fm, t):
         """The measured motion; forces, contact location, toe torque and patella from static
-        optimization along it (inverse dynamics) with residual and reserve actuators, as
-        ``kneeforce analyze`` reads a recording; activations and excitations that hold the
-        forces isometrically.  Without the actuators most frames of a recorded motion have no
-        static solution (48 of the 76 of a 1.5 s window of the video squat of
-        tests/data/recordings), were interpolated from the others, and their attempts (the
-        feasibility and elastic NLPs) cost 3.2 s of CPU against 0.6 s; with them IPOPT takes
-        94 iterations instead of 102 to the same optimum (objective within 1e-10).  Frames
-        still without a solution are interpolated."""
+        optimization along it (inverse dynamics); activations and excitations that hold the
+        forces isometrically.  Frames without a static solution are interpolated."""
         self._check_mesh(t)
         body, ref = fm.body, self.reference_motion
-        so = StaticOptimizer(fm, actuators=True)
+        so = StaticOptimizer(fm)
         found = fm.coordinates.named("found")
         xk = ref.z[:, [fm.coordinates.index(n) for n in found]] if ref.x_k_measured else None
         st = so.solve(t, ref.z, ref.zd, ref.zdd, x_k_guess=xk, skip_failed=True)
