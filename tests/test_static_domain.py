@@ -6,7 +6,9 @@ detected for output g``: a trial step of the per-frame SQP put the patella at an
 femur at a contact location) where the patellar ligament cannot reach the line of the patella's
 face, and the half-chord sqrt(disc) of the patella's geometry (kneeforce.model.patella) was the
 square root of a negative number.  The geometry is now continued there (patella._root), so the
-NLP, its derivatives and the analysis are finite, and the warning has nothing to report.
+NLP and its derivatives are finite over the variables' bounds.  (A step of SQP from a QP that
+qrqp could not solve can still leave the bounds, where the passive fibre force overflows; SQP's
+evaluation warnings stay off for that, kneeforce.ocp.static._sqp, and IPOPT keeps to the bounds.)
 """
 from __future__ import annotations
 
@@ -96,8 +98,8 @@ def test_static_nlp_is_finite_over_its_bounds(subject6):
 def test_analyze_of_a_sit_to_stand_prints_no_casadi_warning(tmp_path):
     """`kneeforce analyze` on the first 0.6 s of the fast sit-to-stand (seated at 107 deg of
     knee flexion, then rising; the frames whose trial steps met the NaN) with the subject's
-    model: every frame solved, nothing on stderr but kneeforce's own lines (CasADi's evaluation
-    warnings are no longer switched off)."""
+    model: every frame solved, nothing on stderr but kneeforce's own line.  (On main this passes
+    too, SQP's warnings being off; with them on, main printed four "NaN detected" lines here.)"""
     motion = motion_window(SUBJECT6 / "STSFast1.mot", 0.0, 0.6, tmp_path / "sts.mot")
     out = tmp_path / "analysis"
     r = subprocess.run([sys.executable, "-m", "kneeforce", "analyze", str(motion), "--subject",
