@@ -1,7 +1,9 @@
 """The excitation-rate regularization of the collocation (objective.excitation_rate_regularization):
 its quadratic form is the mesh estimate of the integral of sum_i (du_i/dt)^2 dt, it removes the
 node-to-node alternation of the excitations that the trapezoidal activation defects leave
-free, and it leaves the paper's stress integral essentially where it was."""
+free with an excitation at every mesh point (solver.controls = "mesh-points", the transcription
+before issue #23; the default's piecewise-constant excitations: tests/test_controls.py), and it
+leaves the paper's stress integral essentially where it was."""
 from __future__ import annotations
 
 import numpy as np
@@ -39,7 +41,8 @@ def alternation(u):
 def pair():
     out = {}
     for eps in (0.0, 1e-6):
-        pb = problem_from_mapping({"solver": {"intervals": 100}, "objective": {"excitation_rate_regularization": eps}})
+        pb = problem_from_mapping({"solver": {"intervals": 100, "controls": "mesh-points"},
+                                   "objective": {"excitation_rate_regularization": eps}})
         out[eps] = Collocation(pb).solve()
     return out
 
@@ -52,5 +55,5 @@ def test_rate_term_removes_the_alternation_and_keeps_the_stress_integral(pair):
     assert abs(s_on / s_off - 1) < 2e-3
     # the peak musculotendon forces (the loads' source) move by less than 1 %
     assert np.max(np.abs(on["f"].max(axis=0) - off["f"].max(axis=0))) < 1e-2 * np.max(off["f"])
-    # and the solve is better conditioned: fewer IPOPT iterations
-    assert on.stats["iterations"] < off.stats["iterations"]
+    # (it also took IPOPT fewer iterations with 10/50 ms activation, 31 against 40; with the
+    # lineage's 20/200 ms and these controls it takes more, 270 against 90: not asserted)

@@ -228,7 +228,9 @@ def test_tiny_shooting_solve(problem, gradient):
     names = ("theta_a", "theta_h", "phi_k", "theta_a_dot", "theta_h_dot", "phi_k_dot", "F_V/BW-1")
     assert tuple(st["terminal_constraints"]) == names      # the task's final angles, their speeds, eq 32
     tc = np.array([st["terminal_constraints"][k] for k in names])
-    assert st["constraint_violation"] == pytest.approx(np.max(np.abs(tc)))
+    # the violation is the largest of the terminal constraints' and the path constraints' (at
+    # every stage point: an unconverged solve may violate either more)
+    assert st["constraint_violation"] == pytest.approx(max(np.max(np.abs(tc)), -st["min_path_constraint"]))
     assert st["success"] == (st["nlp_success"] and st["constraint_violation"] <= TERMINAL_TOLERANCE)
     assert st["iterations"] <= 2
     if st["iterations"] >= 2 and st["constraint_violation"] > TERMINAL_TOLERANCE:

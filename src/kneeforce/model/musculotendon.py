@@ -25,7 +25,7 @@ __all__ = [
     "force_velocity_inverse", "tendon_force", "tendon_length",
     "fiber_kinematics", "fiber_velocity", "fiber_state",
     "tendon_force_from_fiber", "tendon_taut_fraction", "dF_dt_explicit", "implicit_residual",
-    "activation_derivative", "steady_state_activation",
+    "activation_derivative", "activation_after", "steady_state_activation",
     "excitation_for_steady_activation", "isometric_activation_for_force",
     "max_isometric_tendon_force", "forces", "normalized_forces",
 ]
@@ -272,12 +272,31 @@ def implicit_residual(p: MuscleParameters, l_MT, v_MT, F_T, dF_T_dt, a):
 #     da/dt = (u - a)*u/tau_rise + [u - (a - a_min) - (u - a)*u]/tau_fall
 # u = 0: da/dt = -(a - a_min)/tau_fall -> decays to a_min with time constant tau_fall.
 # u = 1: da/dt = (1 - a)/tau_rise + a_min/tau_fall -> rises with time constant tau_rise
-#        to 1 + a_min*tau_rise/tau_fall (= 1.002 with defaults, i.e. slightly above 1).
+#        to 1 + a_min*tau_rise/tau_fall (= 1.001 with defaults, i.e. slightly above 1).
 # Constant u: fixed point a* = u + a_min*tau_rise/(tau_rise*(1 - u) + tau_fall*u).
 def activation_derivative(act: ActivationParameters, u, a):
     """da/dt (1/s) for excitation u and activation a (both -), our reading of eq. 21."""
     return ((u - a) * u / act.tau_rise
             + (u - (a - act.a_min) - (u - a) * u) / act.tau_fall)
+
+
+def activation_after(act, u, a0, dt):
+    """Activation (-) after dt (s) at an excitation u held constant, from a0: the exact
+    solution of eq 21 (the transcription of piecewise-constant excitations, kneeforce.ocp.collocation).
+
+    At constant u, eq 21 is affine in a: da/dt = c0 + c1 a with c0 = da/dt(u, a = 0) and
+    c1 = da/dt(u, 1) - da/dt(u, 0) = -u/tau_rise - (1 - u)/tau_fall < 0, so
+    a(dt) = a* + (a0 - a*) exp(c1 dt) with a* = -c0/c1 (steady_state_activation).  ``act``
+    may hold symbols (its tau_rise, tau_fall, a_min); u, a0, dt broadcast elementwise."""
+    c0 = activation_derivative(act, u, 0.0 * u)
+    c1 = activation_derivative(act, u, 0.0 * u + 1.0) - c0
+    a_star = -c0 / c1
+    return a_star + (a0 - a_star) * _exp(c1 * dt)
+
+
+def _exp(x):
+    """exp of a number, an array or a CasADi expression."""
+    return ca.exp(x) if isinstance(x, (ca.SX, ca.MX, ca.DM)) else np.exp(x)
 
 
 def steady_state_activation(act: ActivationParameters, u):

@@ -5,7 +5,11 @@ variables / controls y of :class:`~kneeforce.ocp.formulation.Formulation` (named
 built from the model), with the multibody equations of motion, the implicit musculotendon
 equilibrium (eq 20 as a residual) and the patellar equilibrium as path constraints, and
 x' collocated by the trapezoidal rule or Hermite-Simpson (separated form, midpoint
-variables).  The problem's goals and constraints are imposed as follows (kneeforce.problem.goals,
+variables).  The excitations (``solver.controls``): piecewise constant by default, one per
+mesh interval with the activations integrated exactly over it (eq 21;
+:meth:`Collocation._activation_rows`), or a value at every mesh point with the activations
+collocated like the other states ("mesh-points"), or the paper's excitation nodes
+(``solver.excitation_nodes``, linear between them).  The problem's goals and constraints are imposed as follows (kneeforce.problem.goals,
 kneeforce.problem.constraints):
 
 * the goals of a point: the weighted sum of their integrands at every mesh point, by the
@@ -73,6 +77,9 @@ class Collocation:
         self.hs = s.transcription == "hermite-simpson"
         self.T = self.task.duration
         self.nx, self.ny = fm.x_layout.size, fm.y_layout.size
+        #: excitations held constant on each mesh interval (solver.controls; not with the
+        #: paper's excitation nodes, which interpolate them linearly)
+        self.piecewise = s.controls == "piecewise-constant" and s.excitation_nodes is None
         #: what this transcription provides the goals and constraints (kneeforce.problem.goals)
         self.provides = POINT_PROVIDES | (frozenset({"free_excitations"}) if s.excitation_nodes is None
                                           else frozenset())
@@ -149,25 +156,29 @@ class Collocation:
         return self.task.reference(self.formulation, self.times())
 
     def nlp_parameter(self) -> np.ndarray:
-        """The NLP's parameter vector: the node's constants, the reference by mesh point, then
-        the weight of the excitation-rate regularization (s^2; 0 where it does not apply)."""
+        """The NLP's parameter vector: the node's constants, the reference by mesh point, the
+        weight of the excitation-rate regularization (s^2; 0 where it does not apply), then the
+        activation dynamics' tau_rise, tau_fall (s) and a_min (eq 21; the piecewise-constant
+        excitations' activation rows read them)."""
+        act = self.body.activation
         return np.r_[np.asarray(self.constants, float).ravel(),
                      np.asarray(self.reference_values(), float).ravel(order="F"),
-                     0.0 if self.rate is None else self.rate.weight]
+                     0.0 if self.rate is None else self.rate.weight, act.tau_rise, act.tau_fall, act.a_min]
 
     def excitation_rate_matrix(self, n_w: int) -> sp.csc_matrix:
         """Q (n_w x n_w, symmetric): 0.5 w' Q w = sum over consecutive mesh points of
         sum_i (u_i(t_k+1) - u_i(t_k))^2 / (t_k+1 - t_k), the trapezoidal-mesh estimate of the
         integral of sum_i (du_i/dt)^2 dt (1/s) on the scaled NLP variables w.
 
-        Why: the trapezoidal defects of the activations constrain only the mean of da/dt over
+        Why (solver.controls = "mesh-points"; for the default piecewise-constant excitations
+        see docs/model.md): the trapezoidal defects of the activations constrain only the mean of da/dt over
         each interval, so the excitations of neighbouring mesh points are tied to each other
         in a chain that neither damps nor amplifies a node-to-node alternation (u_k = u +
         (-1)^k d); the objective does not see that mode, and its conditioning worsens with
-        the mesh (IPOPT: 40, 69 and 121 iterations at 50, 100 and 200 intervals).  A small
-        weight on the excitations' rate removes the mode (31, 36 and 57 iterations when it was
-        added; the counts move by a few with the end states, README Benchmarks) while the
-        paper's stress integral moves by 0.02-0.03 % (``objective.excitation_rate_regularization``)."""
+        the mesh (IPOPT: 40, 69 and 121 iterations at 50, 100 and 200 intervals, 10/50 ms
+        activation).  A small weight on the excitations' rate removes the mode (31, 36 and 57
+        iterations when it was added) while the paper's stress integral moves by 0.02-0.03 %
+        (``objective.excitation_rate_regularization``)."""
         fm = self.formulation
         nv = self.nx + self.ny
         t = self.times()
@@ -226,7 +237,7 @@ class Collocation:
         # per process and reused by parameter changes, sweep cases and warm re-solves.
         nodes = self.problem.solver.excitation_nodes
         self.nlp_key = (self._structure_key, self.compiled is not None, N, hs, float(self.T), nodes,
-                        self._rows_key())
+                        self.piecewise, self._rows_key())
         entry = _NLP_CACHE.get(self.nlp_key)
         if entry is None:
             entry = self._build_nlp(fs)
@@ -276,10 +287,11 @@ class Collocation:
         n_c, n_r = len(self.constants), self.formulation.n_reference
         # the NLP's parameter: the node's constants, then the per-point reference of a tracking
         # term (column by column), so a built NLP serves any numbers and any measured motion
-        p = ca.MX.sym("p", n_c + n_r * n + 1, 1)
+        p = ca.MX.sym("p", n_c + n_r * n + 4, 1)
         prm = [p[:n_c]]                           # the node's constants (map repeats them)
         R = ca.reshape(p[n_c:n_c + n_r * n], n_r, n)
-        eps = p[-1]                               # weight of the excitation-rate regularization
+        eps = p[n_c + n_r * n]                    # weight of the excitation-rate regularization
+        act = p[n_c + n_r * n + 1:]               # tau_rise, tau_fall, a_min (eq 21)
         V = ca.reshape(w[:nv * n], nv, n)
         # compiled per-point functions are cheap next to starting threads; the virtual
         # machine's Hessian and Jacobians are not
@@ -293,11 +305,15 @@ class Collocation:
         types = self._defect_types()
         g_parts = [ca.vec(path)]
         Xs = V[:NX, :]
+        i_act = np.arange(NX)[fm.x_layout["a"]]
+        # the collocated states: all, or all but the activations (piecewise-constant excitations:
+        # their rows below integrate eq 21 exactly over each interval)
+        dr = np.setdiff1d(np.arange(NX), i_act) if self.piecewise else np.arange(NX)
         for stride, coef in types:
             d = 0
             for o, (a_x, c_f) in coef.items():
                 cols = list(range(o, o + stride * (N - 1) + 1, stride))
-                d = d + a_x * Xs[:, cols] + c_f * xdot[:, cols]
+                d = d + a_x * Xs[dr.tolist(), cols] + c_f * xdot[dr.tolist(), cols]
             g_parts.append(ca.vec(d))
         # the steady final state (SteadyFinalState, with an excitation at every mesh point):
         # da/dt = 0 at t_f.  With zero velocities, accelerations and force rates there (bounds),
@@ -306,8 +322,12 @@ class Collocation:
         steady = self._rows_key()[0]
         ia = np.arange(NX)[fm.x_layout["a"]] if steady else np.zeros(0, int)
         g_parts.append(xdot[ia.tolist(), n - 1])
-        jac = self._jacobian(Jx, Jp, f_jac.sparsity_out(0), f_jac.sparsity_out(1), types, ia)
+        jac = self._jacobian(Jx, Jp, f_jac.sparsity_out(0), f_jac.sparsity_out(1), types, ia, dr)
         g = ca.vertcat(*g_parts)
+        g_act = self._activation_rows(V, act, i_act, iu) if self.piecewise else ca.MX(0, 1)
+        if g_act.numel():
+            g = ca.vertcat(g, g_act)
+            jac = ca.vertcat(jac, ca.jacobian(g_act, w))
         if n_nodes:
             # the paper's parameterization: u at every mesh point interpolates the node values
             U = ca.reshape(w[nv * n:], nm, n_nodes)
@@ -341,9 +361,11 @@ class Collocation:
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
         lam_path = ca.reshape(lam_g[:npth * n], npth, n)
         rho, off = 0, npth * n
+        Sel_d = np.zeros((NX, len(dr)))
+        Sel_d[dr, np.arange(len(dr))] = 1.0
         for stride, coef in types:
-            mu = ca.reshape(lam_g[off:off + NX * N], NX, N)
-            off += NX * N
+            mu = ca.mtimes(ca.DM(Sel_d), ca.reshape(lam_g[off:off + len(dr) * N], len(dr), N))
+            off += len(dr) * N
             for o, (a_x, c_f) in coef.items():
                 Q = np.zeros((N, n))
                 Q[np.arange(N), list(range(o, o + stride * (N - 1) + 1, stride))] = 1.0
@@ -361,6 +383,9 @@ class Collocation:
             H = ca.diagcat(H, ca.DM(ca.Sparsity(nm * n_nodes, nm * n_nodes)))
         if Q_rate is not None:
             H = H + lam_f * eps * ca.triu(Q_rate)
+        if g_act.numel():
+            off_act = off + len(ia)
+            H = H + ca.triu(ca.hessian(ca.dot(lam_g[off_act:off_act + g_act.numel()], g_act), w)[0])
         if g_end.numel():
             H = H + ca.triu(ca.hessian(ca.dot(lam_g[g.numel() - g_end.numel():], g_end), w)[0])
         nlp = {"x": w, "p": p, "f": f, "g": g}
@@ -373,9 +398,31 @@ class Collocation:
         n_eq_path = self.formulation.n_equalities
         lbp = np.tile(np.r_[np.zeros(n_eq_path), np.zeros(npth - n_eq_path)], n)
         ubp = np.tile(np.r_[np.zeros(n_eq_path), np.inf * np.ones(npth - n_eq_path)], n)
-        n_eq = NX * N * len(types) + len(ia) + nm * n * (n_nodes > 0) + g_end.numel()
+        n_eq = len(dr) * N * len(types) + len(ia) + g_act.numel() + nm * n * (n_nodes > 0) + g_end.numel()
         return {"nlp": nlp, "functions": functions, "lbg": np.r_[lbp, np.zeros(n_eq)],
                 "ubg": np.r_[ubp, np.zeros(n_eq)], "nm": nm, "n_nodes": n_nodes, "solvers": {}}
+
+    def _activation_rows(self, V, act, i_act, iu):
+        """Piecewise-constant excitations: per mesh interval one excitation U (the left point's
+        u), held over it, and the activations integrated exactly over it by eq 21
+        (musculotendon.activation_after): a(t_k+1) = a after h at U from a(t_k).  A different
+        U on neighbouring intervals moves a, so an alternation of the excitations is not free
+        (with u at the mesh points, the trapezoidal defect sees only the mean of the
+        neighbours' da/dt).  Hermite-Simpson: the same over each half interval, the node's u
+        held to the midpoint and the midpoint's from there (one excitation per half interval;
+        with one per interval the coarse meshes' objective rose by a third, 0.16 -> 0.22 at 10
+        intervals).  The last mesh point's u is the excitation that holds the final
+        activations (the steady final state's da/dt = 0).  ``act``: (tau_rise, tau_fall,
+        a_min), the NLP's parameters; rows in a's units (-)."""
+        from types import SimpleNamespace
+        from ..model.musculotendon import activation_after
+        fm = self.formulation
+        xs, us = np.asarray(fm.x_layout.scale)[i_act], np.asarray(fm.y_layout.scale)[iu - self.nx]
+        A = V[i_act.tolist(), :] * ca.repmat(ca.DM(xs), 1, self.n)
+        U = V[iu.tolist(), :] * ca.repmat(ca.DM(us), 1, self.n)
+        law = SimpleNamespace(tau_rise=act[0], tau_fall=act[1], a_min=act[2])
+        dt = ca.DM(np.tile(np.diff(self.times()), (len(i_act), 1)))
+        return ca.vec(A[:, 1:] - activation_after(law, U[:, :-1], A[:, :-1], dt))
 
     def _end_residual_rows(self, w):
         """The rows of the end constraints imposed by their residual (MX, of the first or last
@@ -390,9 +437,10 @@ class Collocation:
             rows.append(c.residual(fm.quantities(x, y)))
         return ca.vertcat(*rows) if rows else ca.MX(0, 1)
 
-    def _jacobian(self, Jx, Jp, sp_x, sp_p, types, ia):
+    def _jacobian(self, Jx, Jp, sp_x, sp_p, types, ia, dr):
         """The constraint Jacobian (path, defects, terminal rows) from the mapped per-point
-        Jacobians of x' (Jx) and of the path constraints (Jp): its nonzeros are one sparse
+        Jacobians of x' (Jx) and of the path constraints (Jp), the defects of the collocated
+        states ``dr`` only: its nonzeros are one sparse
         linear map of theirs (and of the defects' constant x coefficients), built once here,
         so an evaluation costs one sparse product (the block-matrix products it replaces cost
         most of an evaluation)."""
@@ -412,7 +460,11 @@ class Collocation:
         pts = np.arange(n)[:, None]
         add(pts * npth + rp, pts * nv + cp, pts * nzp + np.arange(nzp), 1.0)
         row0 = npth * n
-        eye = np.arange(NX)
+        nd = len(dr)
+        eye = np.asarray(dr, int)
+        drow = np.full(NX, -1)
+        drow[eye] = np.arange(nd)                   # a state's row in a defect block
+        kept = np.flatnonzero(drow[rx] >= 0)        # x' nonzeros of collocated states
         # The defects' pattern is exact: x' of a point depends on few of its variables (34
         # nonzeros of 26 x 49 on the default model).  Padding each defect block to a dense
         # NX x nv block, as the block products this map replaced had, made the KKT matrix 8x
@@ -422,10 +474,10 @@ class Collocation:
             for o, (a_x, c_f) in coef.items():
                 k = o + stride * j
                 if c_f != 0.0:
-                    add(row0 + j * NX + rx, k * nv + cx, off_x + k * nzx + np.arange(nzx), c_f)
+                    add(row0 + j * nd + drow[rx[kept]], k * nv + cx[kept], off_x + k * nzx + kept, c_f)
                 if a_x != 0.0:
-                    add(row0 + j * NX + eye, k * nv + eye, np.full((N, NX), one), a_x)
-            row0 += NX * N
+                    add(row0 + j * nd + np.arange(nd), k * nv + eye, np.full((N, nd), one), a_x)
+            row0 += nd * N
         sel = np.flatnonzero(np.isin(rx, ia))
         pos = {a: i for i, a in enumerate(ia)}
         add(row0 + np.array([pos[a] for a in rx[sel]], int), (n - 1) * nv + cx[sel],
@@ -518,6 +570,8 @@ class Collocation:
                  "solve_time_s": t_end - t_built, "objective": float(sol["f"]),
                  "intervals": self.N, "transcription": self.problem.solver.transcription,
                  "excitation_nodes": self.problem.solver.excitation_nodes,
+                 "controls": ("excitation-nodes" if self.problem.solver.excitation_nodes is not None
+                              else self.problem.solver.controls),
                  "n_variables": int(self.nlp["x"].numel()), "n_constraints": int(self.nlp["g"].numel()),
                  "compiled": self.compiled is not None,
                  "compile_s": None if self.compiled is None else self.compiled.compile_s,
@@ -537,7 +591,8 @@ class Collocation:
         if not hasattr(self, "_structure_key"):
             self._point_functions()
         nodes = self.problem.solver.excitation_nodes
-        return res.nlp_key == (self._structure_key, self.N, self.hs, float(self.T), nodes, self._rows_key())
+        return res.nlp_key == (self._structure_key, self.N, self.hs, float(self.T), nodes, self.piecewise,
+                               self._rows_key())
 
     def term_integrals(self, X, Y) -> dict:
         """{term label: its weighted integral} on the mesh (the objective without the

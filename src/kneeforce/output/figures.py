@@ -256,9 +256,12 @@ def muscles_figure(optimal, static=None, quasistatic=None):
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.6), sharex=True, layout="constrained")
     (a_u, a_a), (a_f, a_s) = axes
     t = optimal.time
+    # piecewise-constant excitations (solver.controls): each held over its mesh interval
+    held = optimal.meta.get("stats", {}).get("controls") == "piecewise-constant"
     for n, c in muscle_colours(optimal.muscles).items():
         if f"excitation_{n}" in optimal.columns:
-            a_u.plot(t, optimal[f"excitation_{n}"], color=c, lw=1.5, label=n)
+            a_u.plot(t, optimal[f"excitation_{n}"], color=c, lw=1.5, label=n,
+                     drawstyle="steps-post" if held else "default")
         if f"activation_{n}" in optimal.columns:
             a_a.plot(t, optimal[f"activation_{n}"], color=c, lw=1.5, label=n)
         a_f.plot(t, optimal[f"force_{n}_per_leg_N"], color=c, lw=1.8, label=n)

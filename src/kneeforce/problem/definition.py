@@ -80,7 +80,7 @@ class Objective:
     # excitations: it removes the node-to-node alternation of the excitations that the
     # trapezoidal activation defects leave undetermined (kneeforce.ocp.collocation,
     # Collocation.excitation_rate_matrix); 0 turns it off
-    excitation_rate_regularization: float = field(default=1e-6, metadata=spec("s^2", ge=0, le=1.0))
+    excitation_rate_regularization: float = field(default=1e-5, metadata=spec("s^2", ge=0, le=1.0))
     # ``kneeforce track`` only: weight of the tracking term (kneeforce.problem.goals.TrackingTerm),
     # weight x (the joint angles' mean squared error in rad^2 + the vertical ground force's mean
     # squared error in body weights^2, with --grf), beside the muscle-stress term(s) above
@@ -109,6 +109,10 @@ class Objective:
         return {n for t in self.term_list() for n in getattr(t.options, "weights", {})}
 
 
+#: collocation's transcriptions of the free excitations (Solver.controls)
+CONTROLS = ("piecewise-constant", "mesh-points")
+
+
 @dataclass(frozen=True)
 class Solver:
     method: str = field(default="collocation", metadata={"choices": ("collocation", "shooting")})
@@ -121,6 +125,12 @@ class Solver:
     # the paper's control parameterization inside collocation: excitations linear between K
     # equally spaced nodes (absent: free excitations at every mesh point)
     excitation_nodes: int | None = field(default=None, metadata=spec("1", ge=2, le=1001))
+    # collocation's free excitations (without excitation_nodes): "piecewise-constant", one
+    # excitation per mesh interval, held over it, the activations integrated exactly over it
+    # (eq 21 is affine in a at constant u); "mesh-points", a value at every mesh point with
+    # the activations collocated like the other states, whose trapezoidal defects leave a
+    # node-to-node alternation of the excitations undamped (issue #23)
+    controls: str = field(default="piecewise-constant", metadata={"choices": CONTROLS})
     cop_within_foot: bool = True
     compressive_contact: bool = True
 

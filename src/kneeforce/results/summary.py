@@ -94,6 +94,8 @@ def summarize(problem: Problem, sol: Solution) -> dict:
            # shooting: the segments between its excitation nodes (solver.intervals is collocation's)
            "intervals": (nodes - 1) if shooting else problem.solver.intervals,
            "shooting_nodes": nodes,
+           # collocation's excitations: piecewise-constant, mesh-points or excitation-nodes
+           "controls": sol.stats.get("controls"),
            "shooting_gradient": (sol.stats.get("shooting_gradient", problem.solver.shooting_gradient)
                                  if shooting else None),
            "versions": versions(),
