@@ -55,6 +55,21 @@ class Chair:
                                                     "thighs are off the seat"))
 
 
+#: default weight of a ground-force target (x the mean squared error in BW^2): see README
+GROUND_FORCE_TARGET_WEIGHT = 100.0
+
+
+@dataclass(frozen=True)
+class GroundForceTarget:
+    """A measured vertical ground force the rise must also match (``[task.ground_force_target]``;
+    kneeforce.ocp.tasks.ground_force_target): ``file``, a packaged target's name or an OpenSim
+    Storage file (kneeforce.problem.target; relative to the study file), time-normalized onto
+    0..t_f; ``weight`` x its mean squared error (BW^2) joins the objective."""
+    file: str
+    weight: float = field(default=GROUND_FORCE_TARGET_WEIGHT, metadata=spec("1", gt=0, le=1e8,
+                                                                            doc="x the mean squared error, BW^2"))
+
+
 @dataclass(frozen=True)
 class Task:
     initial: Posture
@@ -63,6 +78,8 @@ class Task:
     # rising from a chair: the seat carries part of the weight until seat-off; the initial
     # posture's knee flexion is then found so the thighs rest on the seat (ocp.boundary)
     chair: Chair | None = None
+    # the rise also matches a measured vertical ground force (a tracking term of it alone)
+    ground_force_target: GroundForceTarget | None = None
 
 
 @dataclass(frozen=True)
@@ -182,6 +199,8 @@ class Problem:
         self._check_objective_not_zero(terms)
         if self.task.chair is not None:
             self._check_chair()
+        if self.task.ground_force_target is not None:
+            self._check_ground_force_target()
         return self
 
     @property
@@ -226,11 +245,29 @@ class Problem:
                                  f"{math.degrees(p.ankle_dorsiflexion):g} deg, the knee flexed at most "
                                  f"{math.degrees(SEATED_MAX_KNEE):.0f} deg), got {h:g}")
 
+    def _check_ground_force_target(self) -> None:
+        """The target file reads (its columns and values); not with a chair."""
+        if self.task.chair is not None:
+            raise ParameterError("task.ground_force_target: not with [task.chair] (a target is for the "
+                                 "squat-to-stand rise)")
+        self.ground_force_target()
+
+    def ground_force_target(self):
+        """The task's target as read (kneeforce.problem.target.GroundForceTargetData), or None."""
+        from .target import read_target
+        g = self.task.ground_force_target
+        return None if g is None else read_target(g.file)
+
     def hashed_config(self) -> dict:
         """The configuration that config_hash covers: model and settings as plain SI values."""
         settings = to_plain(self.settings)
         if settings["task"].get("chair") is None:   # no chair: the hash of the tasks before chairs
             settings["task"].pop("chair", None)
+        target = settings["task"].pop("ground_force_target", None)   # none: the hash of the tasks before it
+        if target is not None:       # the target's values, not where its file is
+            data = self.ground_force_target()
+            settings["task"]["ground_force_target"] = {
+                "weight": target["weight"], "time": data.time.tolist(), "grf_vertical_bw": data.grf_vertical_bw.tolist()}
         if settings["objective"].get("tracking_weight") == TRACKING_WEIGHT:   # the default: the hash
             settings["objective"].pop("tracking_weight", None)                # of the objectives before tracking
         return {"model": _without_unset_body_keys(to_plain(self.model)), "settings": settings}

@@ -22,6 +22,10 @@ default, ``data/default_*.toml``)::
     [task]                  duration; [task.initial], [task.final]: ankle_dorsiflexion, knee_flexion, hip_flexion
     [task.chair]            rising from a chair: height (m, the seat above the floor), and the seat
                             law's parameters (defaults and sources: data/default_chair.toml)
+    [task.ground_force_target]  the rise also matches a measured vertical ground force: file (a
+                            packaged target's name, or a .sto with time and grf_vertical_bw, relative
+                            to the study file; time-normalized onto 0..t_f), weight (x its mean
+                            squared error in BW^2; kneeforce.ocp.tasks.ground_force_target)
     [objective]             kind = "muscle_stress_squared" | "activation_squared" | "weighted_stress_squared",
                             weights = { VAS = 2.0 }, regularization, excitation_rate_regularization
                             (s^2, the weight of the integral of sum (du/dt)^2 dt; 0 turns it off),
@@ -136,7 +140,7 @@ def read_study(path: str | Path | None) -> dict:
         raise FileNotFoundError(f"study file {str(path)!r}: not a usable path ({e})") from None
     if is_file:
         try:
-            return _subject_beside(load_toml_file(p), p.parent)
+            return _target_beside(_subject_beside(load_toml_file(p), p.parent), p.parent)
         except OSError as e:
             raise FileNotFoundError(f"study file {p}: cannot read: {e.strerror or e}")
     if exists:
@@ -156,6 +160,19 @@ def _subject_beside(data: dict, folder: Path) -> dict:
     subject = body.get("subject") if isinstance(body, Mapping) else None
     if isinstance(subject, str) and subject.strip() and not Path(subject).is_absolute():
         body["subject"] = str(folder / subject)
+    return data
+
+
+def _target_beside(data: dict, folder: Path) -> dict:
+    """A study file's ``task.ground_force_target.file``, relative to the study's folder (a
+    packaged target's name, kneeforce.problem.target, stays a name)."""
+    from .target import is_name, packaged_targets
+    task = data.get("task")
+    target = task.get("ground_force_target") if isinstance(task, Mapping) else None
+    file = target.get("file") if isinstance(target, Mapping) else None
+    if isinstance(file, str) and file.strip() and not Path(file).is_absolute():
+        if not (is_name(file) and file in packaged_targets()):
+            target["file"] = str(folder / file)
     return data
 
 

@@ -201,9 +201,15 @@ def tracking_errors(sol, reference: TrackingReference, body_weight: float) -> di
         out[f"tracking_rms_error_{n}_deg"] = float(np.degrees(np.sqrt(np.mean(e * e))))
         out[f"tracking_max_error_{n}_deg"] = float(np.degrees(np.max(np.abs(e))))
     if reference.grf_vertical is not None:
-        bw = float(body_weight)
-        e = (sol.optimal["grf_vertical_N"] - reference.grf_vertical) / bw
-        out["tracking_rms_error_grf_vertical_bw"] = float(np.sqrt(np.mean(e * e)))
-        out["tracking_max_error_grf_vertical_bw"] = float(np.max(np.abs(e)))
-        out["peak_vertical_grf_measured_bw"] = float(np.max(reference.grf_vertical) / bw)
+        out.update(ground_force_errors(sol.optimal["grf_vertical_N"], reference.grf_vertical, body_weight))
     return out
+
+
+def ground_force_errors(model, measured, body_weight: float) -> dict:
+    """summary.json keys: RMS and largest error of the vertical ground force ``model`` against
+    ``measured`` (N, on the same points), in BW, and the measured peak."""
+    bw = float(body_weight)
+    e = (np.asarray(model, float) - np.asarray(measured, float)) / bw
+    return {"tracking_rms_error_grf_vertical_bw": float(np.sqrt(np.mean(e * e))),
+            "tracking_max_error_grf_vertical_bw": float(np.max(np.abs(e))),
+            "peak_vertical_grf_measured_bw": float(np.max(measured) / bw)}
