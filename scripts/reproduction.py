@@ -9,11 +9,14 @@ optimization ~5 BW), and the Fig 3 study (why this model's rise starts with a la
   of the launch change: muscle strengths, activation time constants, the initial state,
   tendon compliance, the control parameterization, the final time, the final standing posture
   and the objective.
+* ``fig3-target``: the default rise beside the same rise made to match a measured vertical
+  ground force of a real squat's rising phase (``[task.ground_force_target]``, each packaged
+  target: two subjects), with their loads.
 
-Run:  python scripts/reproduction.py [--part reproduction|fig3|all] [--intervals N] [--out docs/img]
-Writes OUT/reproduction.{png,svg,json} (about a minute on 2 cores) and
-OUT/reproduction_fig3{,_mechanism}.png with OUT/reproduction_fig3.json (about 4 minutes);
-docs/reproduction.md discusses them.
+Run:  python scripts/reproduction.py [--part reproduction|fig3|fig3-target|all] [--intervals N] [--out docs/img]
+Writes OUT/reproduction.{png,svg,json} (about a minute on 2 cores),
+OUT/reproduction_fig3{,_mechanism}.png with OUT/reproduction_fig3.json (about 4 minutes) and
+OUT/reproduction_fig3_target.{png,json} (under a minute); docs/reproduction.md discusses them.
 """
 from __future__ import annotations
 
@@ -414,11 +417,95 @@ def mechanism_figure(rows, path: Path, t_end: float = 0.3) -> None:
     save(fig, path, formats=("png",), tight=False)
 
 
+#: the packaged targets of the fig3-target part (kneeforce.problem.target; scripts/ground_force_target.py)
+TARGETS = {"subject 6": "squat_rise_subject6", "subject 2": "squat_rise_subject2"}
+
+
+def run_fig3_target(intervals: int) -> tuple[list[dict], dict]:
+    """The default rise and the rise with each packaged ground-force target (default weight):
+    the ground force, its error to each target, the loads."""
+    from kneeforce.problem.target import read_target
+    targets = {k: read_target(v) for k, v in TARGETS.items()}
+    studies = [("default (eq 29 alone)", None)] + [(f"target: {k}", k) for k in TARGETS]
+    rows = []
+    for label, key in studies:
+        study = {"solver": {"intervals": intervals}}
+        if key is not None:
+            study["task"] = {"ground_force_target": {"file": TARGETS[key]}}
+        t0 = time.perf_counter()
+        sol = kneeforce.solve(study)
+        o, m = sol.optimal, sol.summary
+        t, g = o.time, o["grf_vertical_bw"]
+        row = {"case": label, "target": key, **fig3_metrics(sol), "wall_time_s": time.perf_counter() - t0,
+               "weight": m.get("ground_force_target_weight"),
+               "objective_term_tracking": m.get("objective_term_tracking"),
+               "peak_acl_bw": m["peak_acl_force_bw"], "peak_acl_time_s": m["peak_acl_force_time_s"],
+               "peak_pcl_bw": m["peak_pcl_force_bw"], "peak_pcl_time_s": m["peak_pcl_force_time_s"],
+               "peak_acl_inverse_dynamics_bw": m.get("peak_acl_force_static_bw"),
+               "peak_acl_quasi_static_bw": m.get("peak_acl_force_quasistatic_bw"),
+               "peak_pcl_quasi_static_bw": m.get("peak_pcl_force_quasistatic_bw"),
+               # RMS of the model's vertical ground force against each target on the mesh (BW)
+               "rms_error_bw": {k: float(np.sqrt(np.mean((g - d.on(t, t[-1], 1.0)) ** 2))) for k, d in targets.items()},
+               "series": {"time_s": np.round(t, 4).tolist(), "grf_vertical_bw": np.round(g, 4).tolist(),
+                          "tibiofemoral_optimal_control_bw": np.round(o["tibiofemoral_force_per_knee_bw"], 4).tolist(),
+                          "tibiofemoral_inverse_dynamics_bw":
+                              np.round(sol.static["tibiofemoral_force_per_knee_bw"], 4).tolist(),
+                          "tibiofemoral_quasi_static_bw":
+                              np.round(sol.quasistatic["tibiofemoral_force_per_knee_bw"], 4).tolist()}}
+        rows.append(row)
+        print(f"{label:24s} GRF {row['peak_grf_bw']:.2f} BW at {row['peak_grf_time_s']:.2f} s, RMS to the targets "
+              + ", ".join(f"{k} {v:.3f}" for k, v in row["rms_error_bw"].items())
+              + f"; TF OC {row['optimal_control_bw']:.2f} at {row['optimal_control_time_s']:.2f} s, ID "
+              f"{row['inverse_dynamics_bw']:.2f}, QS {row['quasi_static_bw']:.2f} BW; ACL {row['peak_acl_bw']:.3f}, "
+              f"PCL {row['peak_pcl_bw']:.3f} BW; eq 29 {row['stress_squared_integral']:.4f}; "
+              f"{row['iterations']} it", flush=True)
+    return rows, {k: {"time_s": d.time.tolist(), "grf_vertical_bw": d.grf_vertical_bw.tolist(),
+                      "file": TARGETS[k], "header": d.header} for k, d in targets.items()}
+
+
+def fig3_target_table(rows) -> str:
+    """The Markdown table of docs/reproduction.md's ground-force target subsection."""
+    keys = list(TARGETS)
+    head = ("| case | peak GRF (BW) | at (s) | " + " | ".join(f"RMS to {k} (BW)" for k in keys)
+            + " | TF OC | at (s) | TF ID | TF QS | ACL (BW) | PCL (BW) | eq 29 integral | iterations |\n"
+            + "|---" * (12 + len(keys) - 1) + "|\n")
+    lines = [f"| {r['case']} | {r['peak_grf_bw']:.2f} | {r['peak_grf_time_s']:.2f} | "
+             + " | ".join(f"{r['rms_error_bw'][k]:.3f}" for k in keys)
+             + f" | {r['optimal_control_bw']:.2f} | {r['optimal_control_time_s']:.2f} | {r['inverse_dynamics_bw']:.2f} | "
+             f"{r['quasi_static_bw']:.2f} | {r['peak_acl_bw']:.3f} | {r['peak_pcl_bw']:.3f} | "
+             f"{r['stress_squared_integral']:.4f} | {r['iterations']} |" for r in rows]
+    return head + "\n".join(lines) + "\n"
+
+
+def fig3_target_figure(rows, targets, path: Path) -> None:
+    """Left: the vertical ground force of each rise with the targets (dashed); right: the
+    tibiofemoral force per knee of each (optimal control solid, quasi-static dotted)."""
+    from kneeforce.output.figures import plt, save
+    fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.6), constrained_layout=True)
+    colors = {None: "k", "subject 6": "#1b6b3a", "subject 2": "#b5541b"}
+    for r in rows:
+        s, c = r["series"], colors[r["target"]]
+        a.plot(s["time_s"], s["grf_vertical_bw"], color=c, lw=2, label=r["case"])
+        b.plot(s["time_s"], s["tibiofemoral_optimal_control_bw"], color=c, lw=2, label=f"{r['case']}: optimal control")
+        b.plot(s["time_s"], s["tibiofemoral_quasi_static_bw"], color=c, lw=1.2, ls=":",
+               label=f"{r['case']}: quasi-static")
+    for k, d in targets.items():
+        a.plot(d["time_s"], d["grf_vertical_bw"], color=colors[k], lw=1.2, ls="--",
+               label=f"measured, {k} (time-normalized)")
+    a.axhline(1.0, color="grey", ls=":", lw=1)
+    a.set(xlabel="time (s)", ylabel="vertical ground force (BW)", title="ground force: predicted and measured")
+    b.set(xlabel="time (s)", ylabel="tibiofemoral force per knee (BW)", title="contact force")
+    a.legend(fontsize=7)
+    b.legend(fontsize=7)
+    fig.suptitle("The rise by eq 29 alone, and the same rise made to match a measured ground force")
+    save(fig, path, formats=("png",), tight=False)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--intervals", type=int, default=50)
     ap.add_argument("--out", type=Path, default=Path("docs/img"))
-    ap.add_argument("--part", choices=("reproduction", "fig3", "all"), default="all")
+    ap.add_argument("--part", choices=("reproduction", "fig3", "fig3-target", "all"), default="all")
     a = ap.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
     if a.part in ("reproduction", "all"):
@@ -435,6 +522,13 @@ def main(argv=None) -> int:
         print(fig3_table(rows))
         print(f"wrote {a.out / 'reproduction_fig3.png'}, {a.out / 'reproduction_fig3_mechanism.png'} and "
               f"{a.out / 'reproduction_fig3.json'}")
+    if a.part in ("fig3-target", "all"):
+        rows, targets = run_fig3_target(a.intervals)
+        atomic_write_text(a.out / "reproduction_fig3_target.json",
+                          json.dumps({"intervals": a.intervals, "rows": rows, "targets": targets}, indent=1))
+        fig3_target_figure(rows, targets, a.out / "reproduction_fig3_target")
+        print(fig3_target_table(rows))
+        print(f"wrote {a.out / 'reproduction_fig3_target.png'} and {a.out / 'reproduction_fig3_target.json'}")
     return 0
 
 
