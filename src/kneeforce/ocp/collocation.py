@@ -23,6 +23,7 @@ Node functions are SX and mapped over the mesh, so the NLP stays small.
 """
 from __future__ import annotations
 
+import hashlib
 import time
 
 import casadi as ca
@@ -43,8 +44,9 @@ from .tasks import task_for
 WARM_START_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-9,
                       "ipopt.warm_start_bound_frac": 1e-9, "ipopt.warm_start_slack_bound_push": 1e-9,
                       "ipopt.warm_start_slack_bound_frac": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9}
-#: built NLPs of this process, by (structure key, compiled, intervals, Hermite-Simpson, t_f,
-#: excitation nodes, the end constraints' rows); the oldest is dropped beyond the size
+#: built NLPs of this process, by (structure key, compiled, intervals, Hermite-Simpson, mesh
+#: (None: uniform; else a hash of the interval boundaries), t_f, excitation nodes, the end
+#: constraints' rows); the oldest is dropped beyond the size
 _NLP_CACHE: dict = {}
 _NLP_CACHE_SIZE = 6
 
@@ -54,12 +56,16 @@ class Collocation:
     select); ``solve()`` returns an OcpResult."""
 
     def __init__(self, problem, formulation: Formulation | None = None, compiled: bool | None = None,
-                 task: tasks.Task | None = None):
+                 task: tasks.Task | None = None, mesh=None):
         """``compiled``: True compiles the per-point derivatives now if the cache has none,
         False uses CasADi's virtual machine, None follows KNEEFORCE_COMPILE (default: a cached
         library if there is one, else the virtual machine while it compiles in the background;
         kneeforce.ocp.compiled).  Raises GoalRefused or ConstraintRefused (one line) for a goal
-        or a constraint it cannot impose."""
+        or a constraint it cannot impose.
+
+        ``mesh``: the interval boundaries (SI s, increasing from 0 to the task's duration; the
+        number of intervals is then theirs, not ``solver.intervals``); default the uniform mesh
+        of ``solver.intervals`` (kneeforce.ocp.mesh refines it)."""
         limit_blas_threads()
         self.problem = problem
         self.task = task if task is not None else task_for(problem)
@@ -69,9 +75,9 @@ class Collocation:
         self.formulation = fm = formulation if formulation is not None else Formulation(problem, self.task.goals())
         self.body = problem.body
         s = problem.solver
-        self.N = s.intervals
         self.hs = s.transcription == "hermite-simpson"
         self.T = self.task.duration
+        self._set_mesh(mesh)
         self.nx, self.ny = fm.x_layout.size, fm.y_layout.size
         #: what this transcription provides the goals and constraints (kneeforce.problem.goals)
         self.provides = POINT_PROVIDES | (frozenset({"free_excitations"}) if s.excitation_nodes is None
@@ -87,9 +93,39 @@ class Collocation:
         self._ends = None
 
     # -- mesh ------------------------------------------------------------------------
+    def _set_mesh(self, mesh) -> None:
+        """The interval boundaries (``self.mesh``), their lengths (``self.h``, s) and the mesh
+        points (boundaries, and Hermite-Simpson's midpoints).  The uniform mesh (the default, or
+        given) has intervals of T/N exactly (np.diff of its boundaries differs from T/N by
+        rounding, and IPOPT's solution by up to its tolerance), so its numbers are those of the
+        uniform transcription before meshes could be given."""
+        T = self.T
+        if mesh is None:
+            b = np.linspace(0.0, T, self.problem.solver.intervals + 1)
+        else:
+            b = np.asarray(mesh, float)
+            if (b.ndim != 1 or len(b) < 2 or not np.all(np.isfinite(b)) or b[0] != 0.0
+                    or abs(b[-1] - T) > 1e-12 * T or np.any(np.diff(b) <= 0.0)):
+                raise ValueError(f"mesh: must be increasing interval boundaries from 0 to t_f = {T:g} s")
+            b = np.r_[b[:-1], T]
+        N = self.N = len(b) - 1
+        if np.array_equal(b, np.linspace(0.0, T, N + 1)):
+            self._times = np.linspace(0.0, T, 2 * N + 1 if self.hs else N + 1)
+            self.h = np.full(N, T / N)
+            self._mesh_key = None
+        else:
+            self.h = np.diff(b)
+            if self.hs:
+                self._times = np.empty(2 * N + 1)
+                self._times[0::2], self._times[1::2] = b, b[:-1] + 0.5 * self.h
+            else:
+                self._times = b
+            self._mesh_key = hashlib.sha256(b.tobytes()).hexdigest()[:16]
+        self.mesh = self._times[0::2] if self.hs else self._times
+
     def times(self):
-        n = 2 * self.N + 1 if self.hs else self.N + 1
-        return np.linspace(0.0, self.T, n)
+        """The mesh points (s): the interval boundaries, with Hermite-Simpson's midpoints."""
+        return self._times.copy()
 
     def initial_guess(self):
         """The task's initial guess on this mesh (SI)."""
@@ -126,22 +162,25 @@ class Collocation:
     # derivatives are assembled from per-point SX derivative functions (block sparse), so
     # evaluating them costs a few per-point Jacobians/Hessians, not colored sweeps.
     def _defect_types(self):
-        """Per defect type: (stride, {offset: (coefficient of x, coefficient of h*xdot)})."""
-        h = self.T / self.N
+        """Per defect type: (stride, {offset: (coefficient of x, coefficients of xdot, one per
+        interval: its h times the rule's weight)})."""
+        h = self.h
         if self.hs:
-            return [(2, {0: (-0.5, -h / 8), 1: (1.0, 0.0), 2: (-0.5, h / 8)}),
+            return [(2, {0: (-0.5, -h / 8), 1: (1.0, np.zeros(self.N)), 2: (-0.5, h / 8)}),
                     (2, {0: (-1.0, -h / 6), 1: (0.0, -4 * h / 6), 2: (1.0, -h / 6)})]
         return [(1, {0: (-1.0, -h / 2), 1: (1.0, -h / 2)})]
 
     def _quadrature_weights(self):
-        h, n = self.T / self.N, self.n
-        wq = np.zeros(n)
-        if self.hs:          # Simpson: h/6 (f_k + 4 f_m + f_k+1) per interval
-            wq[0::2], wq[1::2] = 2 * h / 6, 4 * h / 6
-            wq[0] = wq[-1] = h / 6
+        """The transcription's quadrature weights (s) per mesh point, interval by interval:
+        trapezoidal h/2 (f_k + f_k+1), Simpson h/6 (f_k + 4 f_m + f_k+1)."""
+        h, wq = self.h, np.zeros(self.n)
+        if self.hs:
+            wq[0:-1:2] += h / 6
+            wq[2::2] += h / 6
+            wq[1::2] = 4 * h / 6
         else:
-            wq[:] = h
-            wq[0] = wq[-1] = h / 2
+            wq[:-1] += h / 2
+            wq[1:] += h / 2
         return wq
 
     def reference_values(self) -> np.ndarray:
@@ -225,7 +264,7 @@ class Collocation:
         # constraints' rows only: the model's numbers are its parameter p, so it is built once
         # per process and reused by parameter changes, sweep cases and warm re-solves.
         nodes = self.problem.solver.excitation_nodes
-        self.nlp_key = (self._structure_key, self.compiled is not None, N, hs, float(self.T), nodes,
+        self.nlp_key = (self._structure_key, self.compiled is not None, N, hs, self._mesh_key, float(self.T), nodes,
                         self._rows_key())
         entry = _NLP_CACHE.get(self.nlp_key)
         if entry is None:
@@ -297,7 +336,7 @@ class Collocation:
             d = 0
             for o, (a_x, c_f) in coef.items():
                 cols = list(range(o, o + stride * (N - 1) + 1, stride))
-                d = d + a_x * Xs[:, cols] + c_f * xdot[:, cols]
+                d = d + a_x * Xs[:, cols] + xdot[:, cols] * ca.DM(np.broadcast_to(c_f, (NX, N)))
             g_parts.append(ca.vec(d))
         # the steady final state (SteadyFinalState, with an excitation at every mesh point):
         # da/dt = 0 at t_f.  With zero velocities, accelerations and force rates there (bounds),
@@ -346,8 +385,8 @@ class Collocation:
             off += NX * N
             for o, (a_x, c_f) in coef.items():
                 Q = np.zeros((N, n))
-                Q[np.arange(N), list(range(o, o + stride * (N - 1) + 1, stride))] = 1.0
-                rho = rho + c_f * ca.mtimes(mu, ca.DM(Q))
+                Q[np.arange(N), list(range(o, o + stride * (N - 1) + 1, stride))] = c_f
+                rho = rho + ca.mtimes(mu, ca.DM(Q))
         Sel_a = np.zeros((NX, len(ia)))
         Sel_a[ia, np.arange(len(ia))] = 1.0
         last = np.zeros((1, n))
@@ -421,8 +460,8 @@ class Collocation:
             j = np.arange(N)[:, None]
             for o, (a_x, c_f) in coef.items():
                 k = o + stride * j
-                if c_f != 0.0:
-                    add(row0 + j * NX + rx, k * nv + cx, off_x + k * nzx + np.arange(nzx), c_f)
+                if np.any(c_f != 0.0):
+                    add(row0 + j * NX + rx, k * nv + cx, off_x + k * nzx + np.arange(nzx), c_f[:, None])
                 if a_x != 0.0:
                     add(row0 + j * NX + eye, k * nv + eye, np.full((N, NX), one), a_x)
             row0 += NX * N
@@ -537,7 +576,8 @@ class Collocation:
         if not hasattr(self, "_structure_key"):
             self._point_functions()
         nodes = self.problem.solver.excitation_nodes
-        return res.nlp_key == (self._structure_key, self.N, self.hs, float(self.T), nodes, self._rows_key())
+        return res.nlp_key == (self._structure_key, self.N, self.hs, self._mesh_key, float(self.T), nodes,
+                               self._rows_key())
 
     def term_integrals(self, X, Y) -> dict:
         """{term label: its weighted integral} on the mesh (the objective without the
