@@ -78,7 +78,9 @@ def cmd_run(args) -> int:
     write(args, fill, "results", protected=inputs(args))
     if not args.quiet:
         m = sol.summary
-        print(f"converged: {m['solver_status']} in {m['iterations']} iterations, {m['wall_time_s']:.1f} s")
+        mesh = ("" if m.get("mesh_intervals") is None else f" on the last mesh ({m['mesh_intervals']} intervals "
+                f"after {m['mesh_refinements']} refinements, largest estimated error {m['mesh_max_error']:.2g})")
+        print(f"converged: {m['solver_status']} in {m['iterations']} iterations{mesh}, {m['wall_time_s']:.1f} s")
         print(f"peak tibiofemoral force {m['peak_tibiofemoral_force_bw']:.2f} BW per knee "
               f"(static optimization {m.get('peak_tibiofemoral_force_static_bw', float('nan')):.2f} BW, "
               f"quasi-static {m.get('peak_tibiofemoral_force_quasistatic_bw', float('nan')):.2f} BW); "

@@ -110,6 +110,16 @@ class Objective:
 
 
 @dataclass(frozen=True)
+class MeshRefinement:
+    """``solver.mesh_refinement``: refine the collocation's mesh until every interval's estimated
+    local error is at most ``tolerance`` or the next mesh would have more than ``max_intervals``
+    intervals (kneeforce.ocp.mesh); ``solver.intervals`` is the first mesh."""
+    tolerance: float = field(metadata=spec("1", gt=0, lt=1, doc="largest estimated local error of a state "
+                                           "over one interval, relative to the state's scale"))
+    max_intervals: int = field(default=400, metadata=spec("1", ge=4, le=2000))
+
+
+@dataclass(frozen=True)
 class Solver:
     method: str = field(default="collocation", metadata={"choices": ("collocation", "shooting")})
     transcription: str = field(default="trapezoidal", metadata={"choices": ("trapezoidal", "hermite-simpson")})
@@ -123,12 +133,22 @@ class Solver:
     excitation_nodes: int | None = field(default=None, metadata=spec("1", ge=2, le=1001))
     cop_within_foot: bool = True
     compressive_contact: bool = True
+    # collocation only: refine the mesh from ``intervals`` by its estimated error (absent: one
+    # solve on the uniform mesh of ``intervals``)
+    mesh_refinement: MeshRefinement | None = None
 
     def validate(self, path: str) -> None:
         where = f"{path}." if path else ""
         if self.excitation_nodes is not None and self.excitation_nodes > self.intervals + 1:
             raise ParameterError(f"{where}excitation_nodes: must be >= 2 and <= intervals + 1 = {self.intervals + 1}, "
                                  f"got {self.excitation_nodes}")
+        m = self.mesh_refinement
+        if m is not None and self.method != "collocation":
+            raise ParameterError(f"{where}mesh_refinement: refines the collocation's mesh; method must be "
+                                 f"collocation, got {self.method}")
+        if m is not None and m.max_intervals < self.intervals:
+            raise ParameterError(f"{where}mesh_refinement.max_intervals: must be >= intervals = {self.intervals} "
+                                 f"and <= 2000, got {m.max_intervals}")
 
 
 @dataclass(frozen=True)
@@ -221,6 +241,8 @@ class Problem:
         settings = to_plain(self.settings)
         if settings["task"].get("chair") is None:   # no chair: the hash of the tasks before chairs
             settings["task"].pop("chair", None)
+        if settings["solver"].get("mesh_refinement") is None:   # no refinement: the hash of the
+            settings["solver"].pop("mesh_refinement", None)     # solvers before it
         if settings["objective"].get("tracking_weight") == TRACKING_WEIGHT:   # the default: the hash
             settings["objective"].pop("tracking_weight", None)                # of the objectives before tracking
         return {"model": _without_unset_body_keys(to_plain(self.model)), "settings": settings}

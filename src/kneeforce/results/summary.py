@@ -99,6 +99,8 @@ def summarize(problem: Problem, sol: Solution) -> dict:
            "versions": versions(),
            "body_weight_N": problem.body.person_weight, "legs_lumped": problem.body.legs,
            **subject_summary(problem)}
+    if problem.solver.mesh_refinement is not None:      # the refined mesh (kneeforce.ocp.mesh)
+        out.update({k: sol.stats.get(k) for k in ("mesh_intervals", "mesh_max_error", "mesh_refinements")})
     out.update(peaks(oc, problem.body))
     # each objective term's weighted integral (kneeforce.problem.goals; the regularizations apart)
     for label, value in (sol.stats.get("objective_terms") or {}).items():
