@@ -1,6 +1,7 @@
 """Solver benchmark: direct collocation vs the paper's single shooting, plus static optimization.
 
     cd /work/main && PYTHONPATH=src python benchmarks/bench_solve.py [--quick] [--shooting-budget S]
+        [--mesh-refinement [--mesh-tolerance TOL]]
 
 (a) Collocation (trapezoidal, IPOPT) cold solves at 25, 50, 100, 200 mesh intervals; wall
     time includes building the NLP (stats["wall_time_s"]).
@@ -44,6 +45,14 @@ motion interpolated to 101 frames, and a shooting run truncated to a few iterati
     of the changed problem included); ``sweep_cases_per_minute``: a grid of --sweep-cases
     strengths at 50 intervals on a 2-worker LocalCluster, warm-started from the base case.
     The machine's load (os.getloadavg) is printed with the figures.  --no-shooting skips (c).
+
+--mesh-refinement: instead of (a)-(d), mesh refinement with error control (solver.mesh_refinement,
+    kneeforce.ocp.mesh) against uniform meshes, side by side in this process (each NLP built anew,
+    the compiled derivatives as above): uniform 200 and 400 intervals, and refined from 25
+    intervals with tolerance --mesh-tolerance (default 0.03) and max_intervals 400; per run the
+    wall time of ``kneeforce.run.solve.solve`` (static optimization along the motion off), the
+    final intervals, the peak tibiofemoral force (BW per knee) and its difference to the
+    400-interval solution's.
 """
 from __future__ import annotations
 
@@ -226,6 +235,45 @@ def static_frames_by_ipopt(so, z, zd, zdd, x_k, F_sqp) -> dict:
     return {"wall_s": time.perf_counter() - t0, "failed": failed, "max_force_difference_N": diff}
 
 
+def mesh_refinement_figures(problem, tolerance: float, compiled: bool) -> dict:
+    """--mesh-refinement: uniform 200 and 400 intervals and refined from 25, side by side."""
+    from kneeforce.ocp import collocation as colmod
+    from kneeforce.run.solve import solve
+    os.environ["KNEEFORCE_COMPILE"] = "auto" if compiled else "0"
+    solve(problem.with_solver(intervals=4), static_along=False)          # this process's one-time costs
+    cases = {"uniform_200": problem.with_solver(intervals=200), "uniform_400": problem.with_solver(intervals=400),
+             "refined_from_25": problem.with_solver(intervals=25, mesh_refinement={
+                 "tolerance": tolerance, "max_intervals": 400})}
+    runs = {}
+    for name, prob in cases.items():
+        colmod._NLP_CACHE.clear()           # every figure builds its NLPs, as a new process would
+        t0 = time.perf_counter()
+        sol = solve(prob, static_along=False)
+        wall = time.perf_counter() - t0
+        s = sol.summary
+        runs[name] = {"wall_s": wall, "intervals": s.get("mesh_intervals", s["intervals"]),
+                      "refinements": s.get("mesh_refinements"), "mesh_max_error": s.get("mesh_max_error"),
+                      "iterations_last_solve": s["iterations"], "converged": s["converged"],
+                      "peak_tf_bw": s["peak_tibiofemoral_force_bw"],
+                      "peak_tf_time_s": s["peak_tibiofemoral_force_time_s"]}
+        print(f"  {name:>16}: {wall:6.2f} s, {runs[name]['intervals']} intervals, peak TF "
+              f"{runs[name]['peak_tf_bw']:.4f} BW at {runs[name]['peak_tf_time_s']:.3f} s", flush=True)
+    os.environ.pop("KNEEFORCE_COMPILE", None)
+    ref = runs["uniform_400"]["peak_tf_bw"]
+    for r in runs.values():
+        r["peak_tf_difference_to_400"] = r["peak_tf_bw"] / ref - 1
+    print()
+    print(f"Mesh refinement (tolerance {tolerance:g}, max_intervals 400) against uniform meshes; load average "
+          f"{os.getloadavg()[0]:.2f}")
+    print(f"{'':>16} {'wall s':>8} {'intervals':>9} {'peak TF BW':>10} {'vs 400':>8}")
+    for name, r in runs.items():
+        print(f"{name:>16} {r['wall_s']:8.2f} {r['intervals']:9d} {r['peak_tf_bw']:10.4f} "
+              f"{100 * r['peak_tf_difference_to_400']:+7.2f}%"
+              + (f"  ({r['refinements']} refinements, largest estimated error {r['mesh_max_error']:.2e})"
+                 if r["refinements"] is not None else ""))
+    return {"mode": "mesh_refinement", "mesh_tolerance": tolerance, "mesh_refinement": runs}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="reduced run (under a minute)")
@@ -241,6 +289,10 @@ def main(argv=None):
                     help="cache folder of the compiled derivatives (default: a new temporary one, so that "
                          "the first compile is measured)")
     ap.add_argument("--sweep-cases", type=int, default=8, help="cases of the sweep figure (0: none)")
+    ap.add_argument("--mesh-refinement", action="store_true",
+                    help="only the mesh-refinement figures: uniform 200 and 400 against refined from 25")
+    ap.add_argument("--mesh-tolerance", type=float, default=0.03,
+                    help="solver.mesh_refinement.tolerance of --mesh-refinement (default 0.03)")
     args = ap.parse_args(argv)
     own_cache = None
     if args.cache is None:
@@ -274,6 +326,12 @@ def main(argv=None):
               flush=True)
     else:
         print("  no C compiler (or KNEEFORCE_COMPILE=0): virtual machine only", flush=True)
+
+    if args.mesh_refinement:
+        out = mesh_refinement_figures(problem, args.mesh_tolerance, compiled=have_cc)
+        print(json.dumps({**out, "compiled": have_cc, "load_average_before": list(load),
+                          "load_average_after": list(os.getloadavg())}))
+        return
 
     def run_col(prob, use_compiled, **kw):
         from kneeforce.ocp import collocation as colmod
