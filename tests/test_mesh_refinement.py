@@ -3,6 +3,7 @@ a given non-uniform mesh, the local error estimate against a known integrand, th
 through ``kneeforce run`` and its summary, and the refusals of bad settings."""
 import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,6 +14,9 @@ from kneeforce.ocp.collocation import Collocation
 from kneeforce.ocp.mesh import interval_errors, split_mesh, state_derivatives
 from kneeforce.ocp.result import OcpResult
 from kneeforce.problem.study import problem_from_mapping
+from kneeforce.run.solve import solve
+
+MOTION = Path(__file__).parent / "data" / "opensim" / "squat_to_stand_gait2392.mot"
 
 
 def graded(n: int, T: float = 1.0) -> np.ndarray:
@@ -105,9 +109,16 @@ def test_split_mesh_splits_where_the_error_is_and_keeps_max_intervals():
     assert split_mesh(mesh, err, 1e-2, 10, 3) is None and split_mesh(mesh, err, 0.6, 40, 3) is None
 
 
+def peak_tf(intervals: int) -> float:
+    sol = solve(problem_from_mapping({"solver": {"intervals": intervals}}), static_along=False)
+    return sol.summary["peak_tibiofemoral_force_bw"]
+
+
 def test_run_refines_to_the_tolerance_and_reports_it(tmp_path):
     """From 10 intervals: every interval's estimated error ends below the tolerance (or the
-    mesh at max_intervals), the mesh is finer where the launch is, and summary.json says so."""
+    mesh at max_intervals), the mesh is finer where the launch is, summary.json says so, and
+    the peak contact force is nearer a fine uniform mesh's (160 intervals) than that of the
+    uniform mesh of max_intervals (40) is."""
     study = tmp_path / "refine.toml"
     study.write_text("[solver]\nintervals = 10\nmesh_refinement = { tolerance = 0.1, max_intervals = 40 }\n")
     out = tmp_path / "out"
@@ -120,6 +131,19 @@ def test_run_refines_to_the_tolerance_and_reports_it(tmp_path):
         t = np.array([float(row["time_s"]) for row in csv.DictReader(fh)])
     h = np.diff(t)
     assert len(t) == s["mesh_intervals"] + 1 and h[0] < 0.5 * h.max()       # refined at the launch
+    fine = peak_tf(160)
+    assert abs(s["peak_tibiofemoral_force_bw"] - fine) < 0.5 * abs(peak_tf(40) - fine)
+
+
+def test_tracking_refuses_refinement(tmp_path, capsys):
+    """The measured motion is the reference at the uniform mesh's points: kneeforce track
+    refuses solver.mesh_refinement in one line, before solving."""
+    study = tmp_path / "refine.toml"
+    study.write_text("[solver]\nmesh_refinement = { tolerance = 0.1 }\n")
+    out = tmp_path / "out"
+    assert main(["track", str(MOTION), str(study), "--intervals", "20", "--out", str(out), "-q"]) == 2
+    assert one_line(capsys).startswith("kneeforce track: error: solver.mesh_refinement: not with a tracked motion")
+    assert not out.exists()
 
 
 @pytest.mark.parametrize("setting, shown", [

@@ -59,16 +59,12 @@ def solve(problem: Problem, guess: OcpResult | None = None, progress=None, stati
             else:
                 interp = resample(guess, col.times(), col)
         try:
-            raw = refined(col, col.solve(guess=interp, progress=progress, warm=warm), progress)
+            raw = col.solve(guess=interp, progress=progress, warm=warm)
+            if problem.solver.mesh_refinement is not None:       # kneeforce.ocp.mesh
+                raw = refine(col, raw, progress)
         except OptimizationFailed as e:   # an end posture (eq 33) has no solution: infeasible task
             raise SolveFailed(f"infeasible: {e}", {**e.stats, "infeasible": True}) from None
     return finish(problem, raw, t0, static_along, task)
-
-
-def refined(col: Collocation, raw: OcpResult, progress=None) -> OcpResult:
-    """The collocation's solution ``raw``, refined by its problem's ``solver.mesh_refinement``
-    if it has one (kneeforce.ocp.mesh), else as it is."""
-    return raw if col.problem.solver.mesh_refinement is None else refine(col, raw, progress)
 
 
 def finish(problem: Problem, raw: OcpResult, t0: float, static_along: bool = True, task: Task | None = None
@@ -117,8 +113,7 @@ def solve_tracking(problem: Problem, reference: TrackingReference, progress=None
     t0 = time.perf_counter()
     task = TrackingTask(problem, reference)
     try:
-        col = Collocation(problem, task=task)
-        raw = refined(col, col.solve(progress=progress), progress)
+        raw = Collocation(problem, task=task).solve(progress=progress)
     except OptimizationFailed as e:
         raise SolveFailed(f"tracking: {e}", dict(e.stats)) from None
     return finish(problem, raw, t0, static_along, task)

@@ -27,7 +27,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from ...config.schema import spec
+from ...config.schema import ParameterError, spec
 from ...model import musculotendon as mt
 from ...problem.definition import Posture, Problem, Solver
 from ...problem.goals import TrackingTerm
@@ -99,7 +99,11 @@ def default_intervals(duration: float, rate_hz: float | None = None) -> int:
 def tracking_problem(problem: Problem, reference: TrackingReference, intervals: int) -> Problem:
     """The problem on the motion's horizon: duration = the motion's, the task's postures its
     first and last measured ones (for the record, clipped to the task's ranges so that the
-    configuration reloads: they are not imposed), ``intervals``."""
+    configuration reloads: they are not imposed), ``intervals``.  Refuses (ParameterError)
+    ``solver.mesh_refinement``: the measured motion is the reference at the uniform mesh's points."""
+    if problem.solver.mesh_refinement is not None:
+        raise ParameterError("solver.mesh_refinement: not with a tracked motion (the measured motion is "
+                             "resampled onto the uniform mesh of --intervals or --rate); leave it out of the study")
     ranges = {f.name: (f.metadata["ge"], f.metadata["le"]) for f in fields(Posture)}
     coords = reference.coordinates
 
