@@ -12,7 +12,9 @@ of the horizon).  Their difference is the change of the state over the interval 
 transcription misses to the next order (for the trapezoidal rule -h^3/12 x''', for Simpson's
 -h^5/2880 x^(5)), in each state's own unit; it is divided by the state's nominal scale (the
 formulation's x scale: rad or m for the coordinates, rad/s or m/s for their velocities, 1 for
-F/F0 and the activations) and the largest over the states is the interval's error.
+F/F0 and the activations) and the largest over the states is the interval's error.  With
+piecewise-constant excitations (the default ``solver.controls``) the activations are integrated
+exactly over each interval and left out.
 
 Why this estimate and not the dynamics' residual between the nodes: in the implicit formulation
 the derivatives of the velocities and forces are algebraic variables (the accelerations, dF/dt)
@@ -71,6 +73,13 @@ def interval_errors(col, res: OcpResult) -> np.ndarray:
     own = np.array([1.0, 4.0, 1.0]) / 6 if col.hs else np.array([0.5, 0.5])
     m = len(own) + 2                                   # the stencil: the interval's points and two more
     scale = np.asarray(col.formulation.x_layout.scale, float)
+    # piecewise-constant excitations (solver.controls): the activations are integrated exactly
+    # over each interval (Collocation._activation_rows), so they have no transcription error,
+    # and x' at a point holds that point's interval's excitation, not a derivative to integrate
+    rows = np.arange(len(scale))
+    if col.piecewise:
+        rows = np.setdiff1d(rows, rows[col.formulation.x_layout["a"]])
+    F, scale = F[:, rows], scale[rows]
     err = np.zeros(col.N)
     for k in range(col.N):
         i0 = stride * k
