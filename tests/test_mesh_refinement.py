@@ -10,6 +10,7 @@ import pytest
 from folder_checks import one_line
 
 from kneeforce.cli.main import main
+from kneeforce.model import musculotendon as mt
 from kneeforce.ocp.collocation import Collocation
 from kneeforce.ocp.mesh import interval_errors, split_mesh, state_derivatives
 from kneeforce.ocp.result import OcpResult
@@ -42,12 +43,20 @@ def test_a_non_uniform_mesh_solves_with_its_defects_met(transcription):
     else:
         assert np.array_equal(r.t[0::2], mesh) and np.allclose(r.t[1::2], mesh[:-1] + h / 2, rtol=0, atol=1e-15)
         d = x[2::2] - x[:-2:2] - h[:, None] / 6 * (F[:-2:2] + 4 * F[1::2] + F[2::2])
-    scale = np.asarray(col.formulation.x_layout.scale)
-    assert np.max(np.abs(d) / scale) < 1e-6
+    # the collocated states: all but the activations, which the default piecewise-constant
+    # excitations integrate exactly over each (half) interval with its own length
+    xl = col.formulation.x_layout
+    rows = np.setdiff1d(np.arange(xl.size), np.arange(xl.size)[xl["a"]])
+    scale = np.asarray(xl.scale)[rows]
+    assert np.max(np.abs(d[:, rows]) / scale) < 1e-6
+    act = p.body.activation
+    a, u, t = r["a"], r["u"], r.t
+    assert max(np.max(np.abs(a[k + 1] - mt.activation_after(act, u[k], a[k], t[k + 1] - t[k])))
+               for k in range(len(t) - 1)) < 1e-6
     # the uniform defects on this mesh are not met: the per-interval h is what holds them
     d_uniform = x[1:] - x[:-1] - 0.5 / 8 * (F[1:] + F[:-1]) if transcription == "trapezoidal" else \
         x[2::2] - x[:-2:2] - 1.0 / 8 / 6 * (F[:-2:2] + 4 * F[1::2] + F[2::2])
-    assert np.max(np.abs(d_uniform) / scale) > 1e-2
+    assert np.max(np.abs(d_uniform[:, rows]) / scale) > 1e-2
 
 
 def test_the_uniform_mesh_given_explicitly_is_the_default():
