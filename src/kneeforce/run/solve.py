@@ -13,6 +13,7 @@ import time
 
 from ..model import musculotendon as mt
 from ..ocp.collocation import Collocation
+from ..ocp.mesh import refine
 from ..ocp.result import OcpResult, resample
 from ..ocp.static import OptimizationFailed, StaticOptimizer
 from ..ocp.tasks import Task, task_for
@@ -59,6 +60,8 @@ def solve(problem: Problem, guess: OcpResult | None = None, progress=None, stati
                 interp = resample(guess, col.times(), col)
         try:
             raw = col.solve(guess=interp, progress=progress, warm=warm)
+            if problem.solver.mesh_refinement is not None:       # kneeforce.ocp.mesh
+                raw = refine(col, raw, progress)
         except OptimizationFailed as e:   # an end posture (eq 33) has no solution: infeasible task
             raise SolveFailed(f"infeasible: {e}", {**e.stats, "infeasible": True}) from None
     return finish(problem, raw, t0, static_along, task)
