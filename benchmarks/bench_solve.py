@@ -240,7 +240,7 @@ def mesh_refinement_figures(problem, tolerance: float, compiled: bool) -> dict:
     from kneeforce.ocp import collocation as colmod
     from kneeforce.run.solve import solve
     os.environ["KNEEFORCE_COMPILE"] = "auto" if compiled else "0"
-    solve(problem.with_solver(intervals=4), static_along=False)          # this process's one-time costs
+    solve(problem.with_solver(intervals=10), static_along=False)         # this process's one-time costs
     cases = {"uniform_200": problem.with_solver(intervals=200), "uniform_400": problem.with_solver(intervals=400),
              "refined_from_25": problem.with_solver(intervals=25, mesh_refinement={
                  "tolerance": tolerance, "max_intervals": 400})}
