@@ -203,13 +203,14 @@ def test_chair_parameters_are_validated():
 
 
 def test_no_chair_keeps_the_configuration_hash():
-    """A task without a chair hashes as before chairs existed (no "chair" key; nor the
-    default tracking weight, nor the paper's knee kind and the pin it does not use, nor an
+    """A task without a chair hashes as before chairs existed (no "chair" key; nor an unset
+    ground-force target or mesh refinement, nor the default tracking weight, nor the paper's knee kind and the pin it does not use, nor an
     unset subject and segment COM offsets, which config_hash leaves out the same way)."""
     a = problem_from_mapping({})
     assert a.task.chair is None and a.body.seat is None
     settings, model = to_plain(a.settings), to_plain(a.model)
-    del settings["task"]["chair"]
+    del settings["task"]["chair"], settings["task"]["ground_force_target"]
+    del settings["solver"]["mesh_refinement"]
     del settings["objective"]["tracking_weight"]
     del model["knee"]["kind"], model["knee"]["hinge"], model["body"]["subject"]
     for seg in model["body"]["segments"].values():

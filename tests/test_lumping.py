@@ -45,7 +45,10 @@ def test_one_leg_and_lumped_two_legs_give_the_same_static_solution():
 
 
 def test_one_leg_and_lumped_two_legs_give_the_same_optimal_control():
-    solver = {"solver": {"intervals": 10, "tolerance": 1e-9}}
+    # 14 intervals: at 10 the two NLPs, scaled differently (their forces and moments by a factor
+    # of two), end in different local optima of the piecewise-constant excitations (objective
+    # 0.1749 against 0.1805); at 14 they agree to 1e-4 N
+    solver = {"solver": {"intervals": 14, "tolerance": 1e-9}}
     a = solve(problem_from_mapping(solver), static_along=False)
     b = solve(problem_from_mapping(one_leg_study(solver)), static_along=False)
     for c in PER_KNEE + ["knee_flexion_deg", "hip_flexion_deg", "grf_vertical_bw", "activation_VAS"]:
