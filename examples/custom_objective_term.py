@@ -68,9 +68,9 @@ except ParameterError as e:
     print("refused:", e)
 
 # %%
-# The vasti's stress along the rise with either objective: capped near 0.35 F0, the knee's
-# extension moment comes partly from the rectus femoris instead (its peak stress 0.14 -> 0.34 at
-# 20 intervals), and the peak tibiofemoral contact force falls (7.4 -> 4.9 BW per knee).
+# The vasti's stress along the rise with either objective: capped near 0.4 F0, the knee's
+# extension moment comes partly from the rectus femoris instead (its peak stress 0.06 -> 0.34 at
+# 20 intervals), and the peak tibiofemoral contact force falls (7.6 -> 5.3 BW per knee).
 fig, ax = plt.subplots(figsize=(6.4, 3.8), layout="constrained")
 for name, sol in (("eq 29", plain), ("eq 29 + VAS cap", capped)):
     d = sol.to_dataframe()
