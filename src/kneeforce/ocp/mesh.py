@@ -24,8 +24,9 @@ points the collocated x' is consistent with the dynamics (the path constraints h
 estimate uses what the solution determines, costs one evaluation of x' per point, and falls
 with the mesh at the rule's order where the motion is smooth.
 
-An interval above the tolerance is split into ceil((error / tolerance)^(1/(p+1))) equal parts
-(p + 1 the local order: 3 trapezoidal, 5 Simpson), at least 2 and at most :data:`MAX_SPLIT`;
+While an interval is above the tolerance, every interval above tolerance / :data:`SPLIT_MARGIN`
+(the target) is split into ceil((error / target)^(1/(p+1))) equal parts (p + 1 the local order:
+3 trapezoidal, 5 Simpson), at least 2 and at most :data:`MAX_SPLIT`;
 with too little room below ``max_intervals`` the intervals of the largest errors are split
 first.  The warm start of a refined mesh is the previous solution's states and variables
 interpolated linearly onto its points (kneeforce.ocp.result.resample); IPOPT's multipliers do
@@ -41,6 +42,14 @@ from .result import OcpResult, resample
 
 #: the most parts one interval is split into in one refinement
 MAX_SPLIT = 4
+#: a refinement aims at tolerance / SPLIT_MARGIN: it splits every interval above that, into the
+#: parts that bring it there at the rule's order.  The solution's features (where a muscle
+#: switches off, the launch) move a little between meshes, so errors reappear elsewhere:
+#: aiming at the tolerance itself took 7 re-solves on the default problem from 25 intervals
+#: (79 intervals, 49 s), a margin of 2 took 4 (103 intervals, 23 s) and 4 took 3 (129
+#: intervals, 11-16 s; a uniform 200 in the same conditions 21 s; peak contact force within
+#: 0.07 % of the uniform 400's either way; measured side by side on a loaded 2-core machine)
+SPLIT_MARGIN = 4.0
 
 
 def state_derivatives(col, res: OcpResult) -> np.ndarray:
@@ -125,8 +134,8 @@ def refine(col, res: OcpResult, progress=None) -> OcpResult:
         if progress is not None:
             progress.write(f"mesh: {col.N} intervals, largest estimated error {errors.max():.2e} "
                            f"(tolerance {opts.tolerance:g})\n")
-        mesh = None if not res.stats.get("success") else split_mesh(col.mesh, errors, opts.tolerance,
-                                                                    opts.max_intervals, order)
+        done = not res.stats.get("success") or errors.max() <= opts.tolerance
+        mesh = None if done else split_mesh(col.mesh, errors, opts.tolerance / SPLIT_MARGIN, opts.max_intervals, order)
         if mesh is None:
             break
         col = Collocation(col.problem, col.formulation, col.use_compiled, col.task, mesh=mesh)
