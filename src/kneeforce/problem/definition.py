@@ -55,6 +55,21 @@ class Chair:
                                                     "thighs are off the seat"))
 
 
+#: default weight of a ground-force target (x the mean squared error in BW^2): see README
+GROUND_FORCE_TARGET_WEIGHT = 100.0
+
+
+@dataclass(frozen=True)
+class GroundForceTarget:
+    """A measured vertical ground force the rise must also match (``[task.ground_force_target]``;
+    kneeforce.ocp.tasks.ground_force_target): ``file``, a packaged target's name or an OpenSim
+    Storage file (kneeforce.problem.target; relative to the study file), time-normalized onto
+    0..t_f; ``weight`` x its mean squared error (BW^2) joins the objective."""
+    file: str
+    weight: float = field(default=GROUND_FORCE_TARGET_WEIGHT, metadata=spec("1", gt=0, le=1e8,
+                                                                            doc="x the mean squared error, BW^2"))
+
+
 @dataclass(frozen=True)
 class Task:
     initial: Posture
@@ -63,6 +78,8 @@ class Task:
     # rising from a chair: the seat carries part of the weight until seat-off; the initial
     # posture's knee flexion is then found so the thighs rest on the seat (ocp.boundary)
     chair: Chair | None = None
+    # the rise also matches a measured vertical ground force (a tracking term of it alone)
+    ground_force_target: GroundForceTarget | None = None
 
 
 @dataclass(frozen=True)
@@ -80,7 +97,7 @@ class Objective:
     # excitations: it removes the node-to-node alternation of the excitations that the
     # trapezoidal activation defects leave undetermined (kneeforce.ocp.collocation,
     # Collocation.excitation_rate_matrix); 0 turns it off
-    excitation_rate_regularization: float = field(default=1e-6, metadata=spec("s^2", ge=0, le=1.0))
+    excitation_rate_regularization: float = field(default=1e-5, metadata=spec("s^2", ge=0, le=1.0))
     # ``kneeforce track`` only: weight of the tracking term (kneeforce.problem.goals.TrackingTerm),
     # weight x (the joint angles' mean squared error in rad^2 + the vertical ground force's mean
     # squared error in body weights^2, with --grf), beside the muscle-stress term(s) above
@@ -109,6 +126,20 @@ class Objective:
         return {n for t in self.term_list() for n in getattr(t.options, "weights", {})}
 
 
+#: collocation's transcriptions of the free excitations (Solver.controls)
+CONTROLS = ("piecewise-constant", "mesh-points")
+
+
+@dataclass(frozen=True)
+class MeshRefinement:
+    """``solver.mesh_refinement``: refine the collocation's mesh until every interval's estimated
+    local error is at most ``tolerance`` or the next mesh would have more than ``max_intervals``
+    intervals (kneeforce.ocp.mesh); ``solver.intervals`` is the first mesh."""
+    tolerance: float = field(metadata=spec("1", gt=0, lt=1, doc="largest estimated local error of a state "
+                                           "over one interval, relative to the state's scale"))
+    max_intervals: int = field(default=400, metadata=spec("1", ge=4, le=2000))
+
+
 @dataclass(frozen=True)
 class Solver:
     method: str = field(default="collocation", metadata={"choices": ("collocation", "shooting")})
@@ -121,14 +152,30 @@ class Solver:
     # the paper's control parameterization inside collocation: excitations linear between K
     # equally spaced nodes (absent: free excitations at every mesh point)
     excitation_nodes: int | None = field(default=None, metadata=spec("1", ge=2, le=1001))
+    # collocation's free excitations (without excitation_nodes): "piecewise-constant", one
+    # excitation per mesh interval, held over it, the activations integrated exactly over it
+    # (eq 21 is affine in a at constant u); "mesh-points", a value at every mesh point with
+    # the activations collocated like the other states, whose trapezoidal defects leave a
+    # node-to-node alternation of the excitations undamped (issue #23)
+    controls: str = field(default="piecewise-constant", metadata={"choices": CONTROLS})
     cop_within_foot: bool = True
     compressive_contact: bool = True
+    # collocation only: refine the mesh from ``intervals`` by its estimated error (absent: one
+    # solve on the uniform mesh of ``intervals``)
+    mesh_refinement: MeshRefinement | None = None
 
     def validate(self, path: str) -> None:
         where = f"{path}." if path else ""
         if self.excitation_nodes is not None and self.excitation_nodes > self.intervals + 1:
             raise ParameterError(f"{where}excitation_nodes: must be >= 2 and <= intervals + 1 = {self.intervals + 1}, "
                                  f"got {self.excitation_nodes}")
+        m = self.mesh_refinement
+        if m is not None and self.method != "collocation":
+            raise ParameterError(f"{where}mesh_refinement: refines the collocation's mesh; method must be "
+                                 f"collocation, got {self.method}")
+        if m is not None and m.max_intervals < self.intervals:
+            raise ParameterError(f"{where}mesh_refinement.max_intervals: must be >= intervals = {self.intervals} "
+                                 f"and <= 2000, got {m.max_intervals}")
 
 
 @dataclass(frozen=True)
@@ -172,6 +219,8 @@ class Problem:
         self._check_objective_not_zero(terms)
         if self.task.chair is not None:
             self._check_chair()
+        if self.task.ground_force_target is not None:
+            self._check_ground_force_target()
         return self
 
     @property
@@ -216,11 +265,31 @@ class Problem:
                                  f"{math.degrees(p.ankle_dorsiflexion):g} deg, the knee flexed at most "
                                  f"{math.degrees(SEATED_MAX_KNEE):.0f} deg), got {h:g}")
 
+    def _check_ground_force_target(self) -> None:
+        """The target file reads (its columns and values); not with a chair."""
+        if self.task.chair is not None:
+            raise ParameterError("task.ground_force_target: not with [task.chair] (a target is for the "
+                                 "squat-to-stand rise)")
+        self.ground_force_target()
+
+    def ground_force_target(self):
+        """The task's target as read (kneeforce.problem.target.GroundForceTargetData), or None."""
+        from .target import read_target
+        g = self.task.ground_force_target
+        return None if g is None else read_target(g.file)
+
     def hashed_config(self) -> dict:
         """The configuration that config_hash covers: model and settings as plain SI values."""
         settings = to_plain(self.settings)
         if settings["task"].get("chair") is None:   # no chair: the hash of the tasks before chairs
             settings["task"].pop("chair", None)
+        if settings["solver"].get("mesh_refinement") is None:   # no refinement: the hash of the
+            settings["solver"].pop("mesh_refinement", None)     # solvers before it
+        target = settings["task"].pop("ground_force_target", None)   # none: the hash of the tasks before it
+        if target is not None:       # the target's values, not where its file is
+            data = self.ground_force_target()
+            settings["task"]["ground_force_target"] = {
+                "weight": target["weight"], "time": data.time.tolist(), "grf_vertical_bw": data.grf_vertical_bw.tolist()}
         if settings["objective"].get("tracking_weight") == TRACKING_WEIGHT:   # the default: the hash
             settings["objective"].pop("tracking_weight", None)                # of the objectives before tracking
         return {"model": _without_unset_body_keys(to_plain(self.model)), "settings": settings}

@@ -27,7 +27,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from ...config.schema import spec
+from ...config.schema import ParameterError, spec
 from ...model import musculotendon as mt
 from ...problem.definition import Posture, Problem, Solver
 from ...problem.goals import TrackingTerm
@@ -99,7 +99,11 @@ def default_intervals(duration: float, rate_hz: float | None = None) -> int:
 def tracking_problem(problem: Problem, reference: TrackingReference, intervals: int) -> Problem:
     """The problem on the motion's horizon: duration = the motion's, the task's postures its
     first and last measured ones (for the record, clipped to the task's ranges so that the
-    configuration reloads: they are not imposed), ``intervals``."""
+    configuration reloads: they are not imposed), ``intervals``.  Refuses (ParameterError)
+    ``solver.mesh_refinement``: the measured motion is the reference at the uniform mesh's points."""
+    if problem.solver.mesh_refinement is not None:
+        raise ParameterError("solver.mesh_refinement: not with a tracked motion (the measured motion is "
+                             "resampled onto the uniform mesh of --intervals or --rate); leave it out of the study")
     ranges = {f.name: (f.metadata["ge"], f.metadata["le"]) for f in fields(Posture)}
     coords = reference.coordinates
 
@@ -201,9 +205,15 @@ def tracking_errors(sol, reference: TrackingReference, body_weight: float) -> di
         out[f"tracking_rms_error_{n}_deg"] = float(np.degrees(np.sqrt(np.mean(e * e))))
         out[f"tracking_max_error_{n}_deg"] = float(np.degrees(np.max(np.abs(e))))
     if reference.grf_vertical is not None:
-        bw = float(body_weight)
-        e = (sol.optimal["grf_vertical_N"] - reference.grf_vertical) / bw
-        out["tracking_rms_error_grf_vertical_bw"] = float(np.sqrt(np.mean(e * e)))
-        out["tracking_max_error_grf_vertical_bw"] = float(np.max(np.abs(e)))
-        out["peak_vertical_grf_measured_bw"] = float(np.max(reference.grf_vertical) / bw)
+        out.update(ground_force_errors(sol.optimal["grf_vertical_N"], reference.grf_vertical, body_weight))
     return out
+
+
+def ground_force_errors(model, measured, body_weight: float) -> dict:
+    """summary.json keys: RMS and largest error of the vertical ground force ``model`` against
+    ``measured`` (N, on the same points), in BW, and the measured peak."""
+    bw = float(body_weight)
+    e = (np.asarray(model, float) - np.asarray(measured, float)) / bw
+    return {"tracking_rms_error_grf_vertical_bw": float(np.sqrt(np.mean(e * e))),
+            "tracking_max_error_grf_vertical_bw": float(np.max(np.abs(e))),
+            "peak_vertical_grf_measured_bw": float(np.max(measured) / bw)}
