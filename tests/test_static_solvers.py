@@ -22,11 +22,17 @@ N = 100                 # the benchmark's mesh (benchmarks/bench_solve.py)
 BEFORE_STANDING_FIX = {"model": {"body": {"joint_limits": {"knee": {"k3": 6.09, "k4": -33.94, "lower": -0.13},
                                                            "hip": {"k3": 1.51, "k4": -21.88, "lower": -0.6981}}}},
                        "task": {"final": {"ankle_dorsiflexion": 0.0, "knee_flexion": 0.0, "hip_flexion": 0.0}}}
+#: the motion's model: also the activation and excitations before issue #23 (10/50 ms, an
+#: excitation at every mesh point, rate regularization 1e-6); the default's slower rise leaves no
+#: frame that needs the elastic mode
+BEFORE_ISSUE_23 = {"model": {"body": {**BEFORE_STANDING_FIX["model"]["body"],
+                                      "activation": {"tau_rise": 0.010, "tau_fall": 0.050}}},
+                   "task": BEFORE_STANDING_FIX["task"], "objective": {"excitation_rate_regularization": 1e-6}}
 
 
 @pytest.fixture(scope="module")
 def problem():
-    return problem_from_mapping({"solver": {"intervals": N}, **BEFORE_STANDING_FIX})
+    return problem_from_mapping({"solver": {"intervals": N, "controls": "mesh-points"}, **BEFORE_ISSUE_23})
 
 
 @pytest.fixture(scope="module")
