@@ -115,3 +115,15 @@ def test_hermite_simpson_holds_each_excitation_over_a_half_interval():
     t, u, a = res.t, res["u"], res["a"]
     for p in range(len(t) - 1):                 # node to midpoint, midpoint to node: exact
         assert np.max(np.abs(a[p + 1] - mt.activation_after(act, u[p], a[p], t[p + 1] - t[p]))) < 1e-6
+
+
+def test_a_mesh_too_coarse_for_held_excitations_is_named_in_the_refusal(tmp_path, capsys):
+    """At 4 intervals each excitation is held for 0.25 s, longer than the 0.2 s relaxation: IPOPT
+    finds the default infeasible, and the failure's message (then IPOPT's diagnostics) names the
+    mesh beside the muscles."""
+    from kneeforce.cli.main import main
+    code = main(["run", "--intervals", "4", "--out", str(tmp_path / "out"), "--no-figures", "-q"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and "Infeasible_Problem_Detected" in err[0]
+    assert "held for 0.25 s" in err[0] and "solver.intervals" in err[0]
+    assert not (tmp_path / "out").exists()

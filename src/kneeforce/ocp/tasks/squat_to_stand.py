@@ -118,8 +118,16 @@ class SquatToStand(Task):
         return X, Y
 
     def infeasible_hint(self) -> str:
-        return (f"the end postures can be held at rest, so the likely cause is muscles too weak or too slow for "
+        hint = (f"the end postures can be held at rest, so the likely cause is muscles too weak or too slow for "
                 f"the rise in t_f = {self.duration:g} s")
+        s, tau_fall = self.problem.solver, self.problem.body.activation.tau_fall
+        h = self.duration / s.intervals
+        if s.method == "collocation" and s.controls == "piecewise-constant" and s.excitation_nodes is None \
+                and h > tau_fall:
+            # measured: the default is infeasible at 4 intervals (0.25 s holds), solves at 10
+            hint += (f", or a mesh too coarse for held excitations: each is held for {h:g} s, longer than "
+                     f"tau_fall = {tau_fall:g} s (more solver.intervals)")
+        return hint
 
 
 class PaperEnds(SquatToStand):
