@@ -49,3 +49,20 @@ def read_storage(path: str | Path) -> tuple[dict, dict[str, np.ndarray]]:
     if int(header.get("nRows", len(rows))) != len(rows) or int(header.get("nColumns", len(labels))) != len(labels):
         raise ValueError(f"{path}: header nRows/nColumns do not match the data")
     return header, {k: data[:, i] for i, k in enumerate(labels)}
+
+
+def read_storage_checked(path: str | Path, what: str, fail) -> tuple[dict, dict[str, np.ndarray]]:
+    """:func:`read_storage` for a file a user names: a missing file, one without ``endheader``
+    and one that cannot be read are raised as ``fail(message)`` (one line, naming the file and
+    ``what`` it is meant to be); the column labels are stripped."""
+    path = Path(path)
+    if not path.is_file():
+        raise fail(f"{path}: no such {what}")
+    try:
+        header, cols = read_storage(path)
+    except StopIteration:
+        raise fail(f"{path.name}: not an OpenSim Storage {what} (no 'endheader' line)") from None
+    except (ValueError, IndexError, UnicodeDecodeError, OSError) as e:
+        first = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise fail(f"{path.name}: not a readable OpenSim Storage {what}: {first}") from None
+    return header, {k.strip(): v for k, v in cols.items()}

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io.storage import read_storage
+from ..io.storage import read_storage_checked
 
 
 class MotionFileError(ValueError):
@@ -56,15 +56,7 @@ class StorageFile:
 def read_storage_file(path: str | Path, what: str = "motion file") -> StorageFile:
     """An OpenSim Storage file with a strictly increasing ``time`` column."""
     path = Path(path)
-    if not path.is_file():
-        raise MotionFileError(f"{path}: no such {what}")
-    try:
-        header, cols = read_storage(path)
-    except StopIteration:
-        raise MotionFileError(f"{path.name}: not an OpenSim Storage {what} (no 'endheader' line)") from None
-    except (ValueError, IndexError, UnicodeDecodeError) as e:
-        first = str(e).splitlines()[0] if str(e) else type(e).__name__
-        raise MotionFileError(f"{path.name}: not a readable OpenSim Storage {what}: {first}") from None
+    header, cols = read_storage_checked(path, what, MotionFileError)
     first = header.get("name", "")
     if "=" in first:        # OpenSim 4's STOFileAdapter writes no name line: the first is a key
         k, v = first.split("=", 1)
@@ -72,7 +64,6 @@ def read_storage_file(path: str | Path, what: str = "motion file") -> StorageFil
     degrees = header.get("inDegrees")
     if degrees is not None and degrees.strip().lower() not in ("yes", "no"):
         raise MotionFileError(f"{path.name}: header inDegrees must be yes or no, got {degrees!r}")
-    cols = {k.strip(): v for k, v in cols.items()}
     time_label = next((k for k in cols if k.lower() == "time"), None)
     if time_label is None:
         raise MotionFileError(f"{path.name}: not an OpenSim Storage {what} (no 'time' column)")

@@ -29,11 +29,13 @@ from __future__ import annotations
 
 import hashlib
 import time
+from types import SimpleNamespace
 
 import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
+from ..model.musculotendon import activation_after
 from ..problem.constraints import EndConstraint, SteadyFinalState, check_path, refuse
 from ..problem.goals import ExcitationRateRegularization, GoalRefused, applicable
 from . import tasks
@@ -453,8 +455,6 @@ class Collocation:
         intervals).  The last mesh point's u is the excitation that holds the final
         activations (the steady final state's da/dt = 0).  ``act``: (tau_rise, tau_fall,
         a_min), the NLP's parameters; rows in a's units (-)."""
-        from types import SimpleNamespace
-        from ..model.musculotendon import activation_after
         fm = self.formulation
         xs, us = np.asarray(fm.x_layout.scale)[i_act], np.asarray(fm.y_layout.scale)[iu - self.nx]
         A = V[i_act.tolist(), :] * ca.repmat(ca.DM(xs), 1, self.n)

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config.schema import ParameterError
-from ..io.storage import read_storage
+from ..io.storage import read_storage_checked
 
 #: the force column of a target file
 COLUMN = "grf_vertical_bw"
@@ -65,16 +65,7 @@ class GroundForceTargetData:
 def read_target(file: str, where: str = "task.ground_force_target.file") -> GroundForceTargetData:
     """Read and check a target file; ParameterError (one line, naming ``where``) on any problem."""
     path = target_path(file, where)
-    if not path.is_file():
-        raise ParameterError(f"{where}: {path}: no such file")
-    try:
-        header, cols = read_storage(path)
-    except StopIteration:
-        raise ParameterError(f"{where}: {path.name}: not an OpenSim Storage file (no 'endheader' line)") from None
-    except (ValueError, IndexError, UnicodeDecodeError, OSError) as e:
-        first = str(e).splitlines()[0] if str(e) else type(e).__name__
-        raise ParameterError(f"{where}: {path.name}: not a readable OpenSim Storage file: {first}") from None
-    cols = {k.strip(): v for k, v in cols.items()}
+    header, cols = read_storage_checked(path, "file", lambda message: ParameterError(f"{where}: {message}"))
     for label, what in (("time", "s"), (COLUMN, "the vertical ground force in body weights")):
         if label not in cols:
             raise ParameterError(f"{where}: {path.name}: no column {label!r} ({what}); the file has: "
