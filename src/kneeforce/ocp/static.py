@@ -23,6 +23,8 @@ objective terms) comes from :class:`~kneeforce.ocp.formulation.Formulation`.
 """
 from __future__ import annotations
 
+import contextlib
+import io
 from dataclasses import dataclass, replace
 
 import casadi as ca
@@ -78,12 +80,17 @@ ELASTIC_PENALTY = 100.0
 FEASIBILITY_OBJECTIVE_WEIGHT = 1e-4
 #: SQP iterations before the frame goes on to its next attempt (converged frames take 3-8)
 SQP_MAX_ITER = 50
-#: qrqp's active-set iterations per QP (its default is 1000).  A frame's QP has 17 variables and
-#: 25 constraints and qrqp solves it in 1-10 active-set changes; one it cannot solve (a
-#: degenerate active set near the solution) used all 1000, 5-80 ms, before the frame went on to
-#: IPOPT: on the 801 frames of the video squat of tests/data/recordings, 5.9 s of the SQP
-#: attempts' 6 s, against 1.5 s with this limit, every frame's outcome and solution unchanged
+#: the QP solver's working-set changes per QP (qpOASES's nWSR).  A frame's QP has 17 variables
+#: and 25 constraints and is solved in 1-10; a degenerate one it cannot solve is left to the
+#: frame's next attempt without spending more (qrqp, the QP solver before qpOASES, spent its
+#: default 1000 iterations on such a QP, 5-80 ms)
 QP_MAX_ITER = 100
+#: the QP solver: qpOASES (Ferreau et al. 2014, Math. Program. Comput. 6:327-363), dense (the
+#: QP is small), on the convexified (positive definite) Hessian.  On the 1602 frame solves of
+#: the video squat of tests/data/recordings its QPs took 0.2 s against qrqp's 1.35 s, and SQP
+#: left 69 frames to IPOPT against qrqp's 144 (bench_solve.py)
+QP_SOLVER = ("qpoases", {"printLevel": "none", "sparse": False, "schur": False, "hessian_type": "posdef",
+                         "nWSR": QP_MAX_ITER, "error_on_fail": False})
 #: the residual actuators on the HAT, as trajectory columns: a force at the hip along the ground's
 #: x (anterior) and y (up), N, and a sagittal couple, N m (counter-clockwise seen from the right)
 RESIDUAL_COLUMNS = ("residual_force_x_N", "residual_force_y_N", "residual_moment_Nm")
@@ -108,21 +115,23 @@ def reserves(coordinates, free_angles=()) -> dict[str, str]:
 
 def _sqp(name, nlp, tolerance):
     """CasADi's SQP method with the exact Hessian (convexified by clipping its eigenvalues,
-    so every QP is convex) and the dense active-set QP solver qrqp, all printing off."""
-    quiet = {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False,
-             "max_iter": QP_MAX_ITER}
-    return ca.nlpsol(name, "sqpmethod", nlp, {
-        "qpsol": "qrqp", "qpsol_options": quiet, "hessian_approximation": "exact",
-        "convexify_strategy": "eigen-clip", "max_iter": SQP_MAX_ITER, "tol_pr": tolerance, "tol_du": tolerance,
-        "print_time": False, "print_header": False, "print_iteration": False, "print_status": False,
-        "error_on_fail": False,
-        # a QP that qrqp cannot solve (a degenerate active set) leaves sqpmethod its unsolved
-        # point as the step, up to orders of magnitude beyond the variables' bounds (a contact
-        # location of 1.8 m, F/F0 of 6000: the fast sit-to-stand of tests/data/recordings), where
-        # the passive fibre force overflows; the attempt then fails and the next one takes over.
-        # Within the bounds every function of the NLP is finite (tests/test_static_domain.py);
-        # CasADi's warning about a point outside them is not for the user
-        "show_eval_warnings": False})
+    so every QP is convex) and the dense active-set QP solver (QP_SOLVER), all printing off:
+    qpOASES prints its banner when it is built, through CasADi's output, which is Python's
+    standard output here, so it is built with that output caught."""
+    qpsol, qp_options = QP_SOLVER
+    with contextlib.redirect_stdout(io.StringIO()):
+        return ca.nlpsol(name, "sqpmethod", nlp, {
+            "qpsol": qpsol, "qpsol_options": qp_options, "hessian_approximation": "exact",
+            "convexify_strategy": "eigen-clip", "max_iter": SQP_MAX_ITER, "tol_pr": tolerance,
+            "tol_du": tolerance, "print_time": False, "print_header": False, "print_iteration": False,
+            "print_status": False, "error_on_fail": False,
+            # a QP the QP solver cannot solve (a degenerate active set) can leave sqpmethod a
+            # step far beyond the variables' bounds (with qrqp: a contact location of 1.8 m, F/F0
+            # of 6000, the fast sit-to-stand of tests/data/recordings), where the passive fibre
+            # force overflows; the attempt then fails and the next one takes over.  Within the
+            # bounds every function of the NLP is finite (tests/test_static_domain.py); CasADi's
+            # warning about a point outside them is not for the user
+            "show_eval_warnings": False})
 
 
 def _ipopt(name, nlp, tolerance, warm=False):
@@ -143,6 +152,18 @@ IPOPT_WARM_START = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_strategy": "
                     "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9}
 
 
+#: the largest objective gradient (scaled variables) a frame's plain NLP starts with: its objective
+#: is multiplied by min(1, this / ||grad f(w0)||_inf), IPOPT's gradient-based scaling rule and
+#: default (its options nlp_scaling_method = gradient-based, nlp_scaling_max_gradient = 100).
+#: IPOPT scales its own problem so; SQP's dual tolerance is absolute, and where a frame needs
+#: the actuators (objective 1e2-1e5) it could not be met in floating point: on the 801 frames of
+#: the video squat of tests/data/recordings SQP stalled at 220 of them (SQP_STALL), or failed
+#: to convexify, and IPOPT solved 476, against ... with the factor
+OBJECTIVE_MAX_GRADIENT = 100.0
+#: the scaled optimality error (kkt_error) at which a point SQP cannot improve on (SQP_STALL) is
+#: accepted, its constraints met to the frame's tolerance: IPOPT's acceptable_tol (default 1e-6),
+#: the error it accepts where it cannot reach its tolerance
+ACCEPTABLE_TOL = 1e-6
 #: sqpmethod's status when its QP step falls below its minimum step size.  With the actuators'
 #: cost the objective reaches 1e2-1e5 where a frame needs them, and SQP's absolute dual
 #: tolerance is then below what the QP step can resolve: it stops there with a zero step, a KKT
@@ -154,6 +175,32 @@ def _violation(x, g, lbx, ubx, lbg, ubg) -> float:
     """The largest violation of a point's bounds and constraints (scaled units)."""
     return float(max(np.max(lbx - x, initial=0.0), np.max(x - ubx, initial=0.0),
                      np.max(lbg - g, initial=0.0), np.max(g - ubg, initial=0.0)))
+
+
+#: s_max of IPOPT's scaled optimality error (Waechter & Biegler 2006, Math. Program. 106:25-57,
+#: eqs 5-6; IPOPT's default): the dual and complementarity errors are divided by
+#: max(s_max, mean |multiplier|) / s_max
+KKT_S_MAX = 100.0
+
+
+def _complementarity(v, lam, lb, ub) -> float:
+    """The largest |multiplier| x distance to the bound its sign selects (CasADi's convention:
+    lam > 0 at an upper bound, lam < 0 at a lower one); towards an absent bound, the
+    multiplier itself (it should be zero)."""
+    gap = np.abs(np.where(lam > 0, ub - v, v - lb))
+    return float(np.max(np.abs(lam) * np.where(np.isfinite(gap), gap, 1.0), initial=0.0))
+
+
+def kkt_error(grad_lagrangian, x, g, lam_x, lam_g, lbx, ubx, lbg, ubg) -> float:
+    """IPOPT's scaled optimality error of a point and its multipliers (Waechter & Biegler 2006,
+    eq 5): the largest of the constraints' violation, the Lagrangian's gradient and the
+    complementarity, the last two divided by s_d = max(KKT_S_MAX, mean |multiplier|) /
+    KKT_S_MAX.  A point with error <= the tolerance is a KKT point to it, whichever method
+    found it and whatever it reported (kneeforce.ocp.static.StaticOptimizer.solve_frame)."""
+    s_d = max(KKT_S_MAX, (np.abs(lam_x).sum() + np.abs(lam_g).sum()) / max(lam_x.size + lam_g.size, 1)) / KKT_S_MAX
+    dual = float(np.max(np.abs(grad_lagrangian), initial=0.0))
+    compl = max(_complementarity(x, lam_x, lbx, ubx), _complementarity(g, lam_g, lbg, ubg))
+    return max(_violation(x, g, lbx, ubx, lbg, ubg), dual / s_d, compl / s_d)
 
 
 def _stats(solver) -> dict:
@@ -254,19 +301,20 @@ class StaticOptimizer:
                                  if actuators else ())
         scales = lambda names: [coords[n].scale for n in names]  # noqa: E731
         units = lambda names: ", ".join(sorted({coords[n].unit for n in names}))  # noqa: E731
-        blocks = [Block.of("found", self.found, units(self.found), scales(self.found))]
+        blocks = ([Block.of("residual", RESIDUAL_COLUMNS, "N, N m", ACTUATOR_SCALE),
+                   Block.of("reserve", self.reserve_coordinates, "N m", ACTUATOR_SCALE)] if actuators else [])
+        blocks += [Block.of("found", self.found, units(self.found), scales(self.found))]
         if self.free_angles:
             blocks.append(Block.of("angles", self.free_angles, units(self.free_angles), scales(self.free_angles)))
         blocks += [Block.of("f", muscles, "1", 1.0), Block.of("S", ("S",), "N m", S_SCALE),
                    Block.of("alpha", ("alpha",), "rad", 1.0)]
-        if actuators:
-            blocks += [Block.of("residual", RESIDUAL_COLUMNS, "N, N m", ACTUATOR_SCALE),
-                       Block.of("reserve", self.reserve_coordinates, "N m", ACTUATOR_SCALE)]
         self.w_layout = Layout(blocks)
         params = [Block.of("angles", self.given, "rad", 1.0), Block.of("zd", coords.names, "SI", 1.0),
                   Block.of("zdd", coords.names, "SI", 1.0)]
         if self.ground:
             params.append(Block.of("ground", self.ground, "N, N m", 1.0))
+        # the plain NLP's objective factor, set per frame (solve_frame, OBJECTIVE_MAX_GRADIENT)
+        params.append(Block.of("objective_scale", ("objective_scale",), "1", 1.0))
         self.p_layout = Layout(params)
         obj, eq, upper, lower, n_ineq = self._frame(fm)
         # common subexpressions merged before the solvers differentiate them (as the
@@ -277,11 +325,14 @@ class StaticOptimizer:
         # the elastic and feasibility NLPs: lower = (the muscles' lower bounds, then the path inequalities)
         ws, slack = ca.vertcat(w, s_up, s_lo), ca.sum1(s_up) + ca.sum1(s_lo)
         g_elastic = ca.vertcat(eq, upper - s_up, lower + ca.vertcat(s_lo, ca.SX(n_ineq, 1)))
-        self._nlps = {"plain": {"x": w, "p": p, "f": obj, "g": ca.vertcat(eq, upper, lower)},
+        self._nlps = {"plain": {"x": w, "p": p, "f": self.p_layout.split(p)["objective_scale"] * obj,
+                                "g": ca.vertcat(eq, upper, lower)},
                       "elastic": {"x": ws, "p": p, "f": obj + ELASTIC_PENALTY * slack, "g": g_elastic},
                       "feasibility": {"x": ws, "p": p, "f": slack + FEASIBILITY_OBJECTIVE_WEIGHT * obj,
                                       "g": g_elastic}}
         self._solvers: dict[tuple[str, str], ca.Function] = {}
+        self._grad_f = ca.Function("static_optimization_objective_gradient", [w, p], [ca.gradient(obj, w)])
+        self._grad_lagrangian = {}
         self.nlpsol("sqp")                  # every frame starts with it; the others are built on first use
         n_eq = eq.numel()
         self.lbg = np.r_[np.zeros(n_eq), -np.inf * np.ones(nm), np.zeros(nm + n_ineq)]
@@ -311,6 +362,17 @@ class StaticOptimizer:
                                        self.tolerance)
         return self._solvers[key]
 
+    def lagrangian_gradient(self, kind: str = "plain") -> ca.Function:
+        """(x, p, lam_x, lam_g) -> the gradient of the ``kind`` NLP's Lagrangian, grad f + J' lam_g
+        + lam_x (CasADi's sign convention), built once."""
+        if kind not in self._grad_lagrangian:
+            nlp = self._nlps[kind]
+            lam_x, lam_g = ca.SX.sym("lam_x", nlp["x"].numel()), ca.SX.sym("lam_g", nlp["g"].numel())
+            grad = ca.gradient(nlp["f"] + ca.dot(lam_g, nlp["g"]), nlp["x"]) + lam_x
+            self._grad_lagrangian[kind] = ca.Function(f"static_optimization_{kind}_lagrangian_gradient",
+                                                      [nlp["x"], nlp["p"], lam_x, lam_g], [grad])
+        return self._grad_lagrangian[kind]
+
     def variable_bounds(self, kind: str = "plain") -> tuple[np.ndarray, np.ndarray]:
         """(lbx, ubx) of the "plain" NLP's scaled variables, or of the "elastic" and
         "feasibility" NLPs' (those, then the slacks above and below, 0..FORCE_BOUND F/F0)."""
@@ -332,12 +394,20 @@ class StaticOptimizer:
             named.update(zip(self.free_angles, ca.vertsplit(free_angles)))
         return ca.vertcat(*self.coordinates.of(named))
 
-    def parameters(self, z, zd, zdd, ground=()) -> np.ndarray:
+    def parameters(self, z, zd, zdd, ground=(), objective_scale: float = 1.0) -> np.ndarray:
         """The NLP's parameter vector of one frame from its coordinates, velocities and
-        accelerations (SI; the found coordinates' values in z are not used) and, with a measured
-        ground force, its components (N, N m, the order of ``self.ground``)."""
+        accelerations (SI; the found coordinates' values in z are not used), with a measured
+        ground force its components (N, N m, the order of ``self.ground``), and the plain NLP's
+        objective factor (:meth:`solve_frame` sets its own)."""
         z = np.asarray(z, float)
-        return np.r_[[z[self.coordinates.index(n)] for n in self.given], zd, zdd, ground]
+        return np.r_[[z[self.coordinates.index(n)] for n in self.given], zd, zdd, ground, objective_scale]
+
+    def objective_scale(self, w0, p) -> float:
+        """The plain NLP's objective factor at the start ``w0``: IPOPT's gradient-based scaling
+        rule, min(1, OBJECTIVE_MAX_GRADIENT / ||grad f(w0)||_inf), so that SQP's absolute dual
+        tolerance means what IPOPT's does on its scaled problem."""
+        g = float(np.max(np.abs(np.array(self._grad_f(w0, p))), initial=0.0))
+        return min(1.0, OBJECTIVE_MAX_GRADIENT / g) if np.isfinite(g) and g > 0 else 1.0
 
     def _frame(self, fm: Formulation):
         body = self.body
@@ -414,6 +484,11 @@ class StaticOptimizer:
         there (IPOPT_WARM_START) before it starts from the point alone."""
         n, nm = self.w_layout.size, self.n_muscles
         lam = None
+        # the objective's factor for this frame (the multipliers of the plain NLP scale with it:
+        # they are taken and given unscaled)
+        p = np.array(p, float)
+        p[-1] = scale = self.objective_scale(w0, p)
+        lam0 = None if lam0 is None else (scale * lam0[0], scale * lam0[1])
 
         def attempt(method, kind, x0, multipliers=None):
             nonlocal lam
@@ -423,11 +498,19 @@ class StaticOptimizer:
             sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg, **start)
             st = _stats(solver)
             x = np.array(sol["x"]).ravel()
-            if (self.actuators and method == "sqp" and st.get("return_status") == SQP_STALL
-                    and _violation(x, np.array(sol["g"]).ravel(), lbx, ubx, self.lbg, self.ubg) <= self.tolerance):
-                st = {**st, "success": True}        # a zero step at a feasible point: a KKT point
+            if method == "sqp":
+                # SQP's own test is absolute and its status can be stale (SQP_STALL): its point
+                # and multipliers are judged by IPOPT's scaled test instead, to the same tolerance
+                lam_x, lam_g = np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel()
+                grad = np.array(self.lagrangian_gradient(kind)(x, p, lam_x, lam_g)).ravel()
+                error = kkt_error(grad, x, np.array(sol["g"]).ravel(), lam_x, lam_g, lbx, ubx, self.lbg, self.ubg)
+                stalled = st.get("return_status") == SQP_STALL
+                converged = np.isfinite(error) and (error <= self.tolerance or (
+                    stalled and error <= ACCEPTABLE_TOL
+                    and _violation(x, np.array(sol["g"]).ravel(), lbx, ubx, self.lbg, self.ubg) <= self.tolerance))
+                st = {**st, "success": bool(converged), "kkt_error": error}
             if st.get("success") and kind == "plain":
-                lam = (np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel())
+                lam = (np.array(sol["lam_x"]).ravel() / scale, np.array(sol["lam_g"]).ravel() / scale)
             return (x if st.get("success") else None), st
 
         def ipopt_plain(x0):
