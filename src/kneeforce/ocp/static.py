@@ -272,9 +272,9 @@ class StaticOptimizer:
         cannot explain beside it, as the residual forces do, and the centre of pressure is not
         bounded within the foot (CopWithinFoot is dropped: S is data, not a choice; a measured
         centre of pressure beyond the model's heel or MTP is applied as measured).  Without it
-        the ground force is found (whole-body Newton), and the residuals are what the ground
-        cannot supply through a foot that stays flat with its centre of pressure between heel
-        and MTP."""
+        the ground force is found (whole-body Newton less the residual force, which acts on the
+        HAT), and the residuals are what the ground cannot supply through a foot that stays flat
+        with its centre of pressure between heel and MTP (under the feet's vertical force)."""
         limit_blas_threads()
         fm = (problem_or_formulation if isinstance(problem_or_formulation, Formulation)
               else Formulation(problem_or_formulation))
@@ -431,13 +431,21 @@ class StaticOptimizer:
             # (below), not chosen: its cost would only move the found contact location
             chosen = [r[i] for i, axis in enumerate(GROUND_AXES) if axis not in self.ground]
             cost = ACTUATOR_WEIGHT * (ca.sumsqr(ca.vertcat(*chosen)) + ca.sumsqr(tau))
+            # the residual force acts on the HAT, so the feet's ground force is whole-body Newton's
+            # less it (the foot is pinned at the MTP: the pin's reaction)
+            F_H, F_V_model, _ = body.functions["grf"](z, zd, zdd, S)
+            feet = {"horizontal": F_H - r[0], "vertical": F_V_model - r[1], "moment": S}
             if self.ground:
                 # the feet's ground force is the measured one: the rest of whole-body Newton is the residual's
-                F_H, F_V_model, _ = body.functions["grf"](z, zd, zdd, S)
                 measured = dict(zip(self.ground, ca.vertsplit(P["ground"])))
-                model = {"horizontal": F_H - r[0], "vertical": F_V_model - r[1], "moment": S}
-                eq_ground = [(model[a] - measured[a]) / body.body_weight for a in self.ground]
-                F_V = measured.get("vertical")
+                eq_ground = [(feet[a] - measured[a]) / body.body_weight for a in self.ground]
+            # the vertical force under the feet bounds the centre of pressure (CopWithinFoot): the
+            # measured one, else whole-body Newton's less the residual.  (Whole-body Newton's
+            # alone let no residual lift a frame whose measured accelerations give a negative
+            # vertical force, m (a_y + g) < 0: subject 6's fast sit-to-stand of
+            # tests/data/recordings sits down faster than it falls at 20 of its 662 frames, which
+            # had no static solution; its residual force is now reported and flagged there)
+            F_V = measured["vertical"] if "vertical" in self.ground else feet["vertical"]
         res = res / ca.DM(residual_scale(self.coordinates))
         pat = body.functions["patella_residual"](z, alpha) * PATELLA_RESIDUAL_FACTOR
         l_MT, _ = body.functions["mtu"](z, zd, alpha)
@@ -450,7 +458,6 @@ class StaticOptimizer:
         a = ca.vertcat(*[mt.isometric_activation_for_force(m, l_MT[i], F[i]) for i, m in enumerate(body.muscles)])
         q = fm.point_quantities(z, zd, zdd, f, a, S, alpha)
         if F_V is not None:
-            # a measured vertical force is the one under the feet: it bounds the centre of pressure
             q = replace(q, grf_vertical=lambda: F_V)
         ineq = path_inequality(constraints, q)
         # a frame's objective: the goals of one point's physics; those of a motion (a tracking
