@@ -533,7 +533,7 @@ def test_every_frame_of_a_real_squat_has_a_static_solution():
 
 
 def test_ipopt_after_sqp_starts_from_the_previous_frames_multipliers():
-    """Frames 0-40 of the video-based squat, as StaticOptimizer.solve goes through them: where
+    """Frames 0-80 of the video-based squat, as StaticOptimizer.solve goes through them: where
     SQP stops without converging, IPOPT started from the previous frame's solution and its
     multipliers (IPOPT_WARM_START) converges to the optimum IPOPT finds from the point alone,
     within the constraints: the objective to 5e-6 relative (IPOPT relaxes each bound by 1e-8,
@@ -552,7 +552,7 @@ def test_ipopt_after_sqp_starts_from_the_previous_frames_multipliers():
     nlp = so._nlps["plain"]
     fg = ca.Function("fg", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])
     w0, lam0, warm_iterations, cold_iterations = so.guess(z[0, so.coordinates.index("phi_k")]), None, 0, 0
-    for k in range(41):
+    for k in range(81):             # SQP leaves frames 46, 47, 56 and 72 of them to IPOPT
         p = so.parameters(z[k], zd[k], zdd[k])
         w, _, _, st, method, lam = so.solve_frame(w0, p, lam0)
         assert w is not None and lam is not None, k

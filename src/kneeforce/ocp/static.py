@@ -179,7 +179,7 @@ def _violation(x, g, lbx, ubx, lbg, ubg) -> float:
 
 #: s_max of IPOPT's scaled optimality error (Waechter & Biegler 2006, Math. Program. 106:25-57,
 #: eqs 5-6; IPOPT's default): the dual and complementarity errors are divided by
-#: max(s_max, mean |multiplier|) / s_max
+#: max(s_max, the multipliers' mean magnitude) / s_max
 KKT_S_MAX = 100.0
 
 
@@ -194,7 +194,7 @@ def _complementarity(v, lam, lb, ub) -> float:
 def kkt_error(grad_lagrangian, x, g, lam_x, lam_g, lbx, ubx, lbg, ubg) -> float:
     """IPOPT's scaled optimality error of a point and its multipliers (Waechter & Biegler 2006,
     eq 5): the largest of the constraints' violation, the Lagrangian's gradient and the
-    complementarity, the last two divided by s_d = max(KKT_S_MAX, mean |multiplier|) /
+    complementarity, the last two divided by s_d = max(KKT_S_MAX, the multipliers' mean magnitude) /
     KKT_S_MAX.  A point with error <= the tolerance is a KKT point to it, whichever method
     found it and whatever it reported (kneeforce.ocp.static.StaticOptimizer.solve_frame)."""
     s_d = max(KKT_S_MAX, (np.abs(lam_x).sum() + np.abs(lam_g).sum()) / max(lam_x.size + lam_g.size, 1)) / KKT_S_MAX
@@ -528,7 +528,8 @@ class StaticOptimizer:
             return attempt("ipopt", "plain", x0)
 
         def result(x, st, method):
-            slack = x[n:] if x.size > n else np.zeros(2 * nm)
+            # IPOPT meets each bound to within its relaxation (1e-8): a slack is >= 0
+            slack = np.maximum(x[n:], 0.0) if x.size > n else np.zeros(2 * nm)
             return x[:n], slack[:nm], slack[nm:], st, method, lam
 
         x, st = attempt("sqp", "plain", w0)
