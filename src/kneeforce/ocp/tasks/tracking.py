@@ -149,11 +149,20 @@ class TrackingTask(Task):
 
     def initial_guess(self, fm, t):
         """The measured motion; forces, contact location, toe torque and patella from static
-        optimization along it (inverse dynamics); activations and excitations that hold the
-        forces isometrically.  Frames without a static solution are interpolated."""
+        optimization along it (inverse dynamics) with the residual and reserve actuators, which
+        take what the muscles cannot (kneeforce analyze's reading; the actuators are not part
+        of the tracking problem); activations and excitations that hold the forces
+        isometrically.  Frames without a static solution are interpolated.
+
+        Without the actuators a frame the muscles cannot hold within their isometric bounds is
+        solved elastic (forces beyond them) or has no solution: on the six windows of the
+        track benchmark (README) 23 of the 76 frames of the video squat's 1.70-3.20 s had none,
+        and the guess took 3.3-4.0 s of CPU against 0.3 s; with the actuators IPOPT took 48-91
+        iterations against 65-133, 64 s of CPU in all against 96 s, to the same objective on
+        four windows and to 0.05 % and 0.3 % higher ones on two."""
         self._check_mesh(t)
         body, ref = fm.body, self.reference_motion
-        so = StaticOptimizer(fm)
+        so = StaticOptimizer(fm, actuators=True)
         found = fm.coordinates.named("found")
         xk = ref.z[:, [fm.coordinates.index(n) for n in found]] if ref.x_k_measured else None
         st = so.solve(t, ref.z, ref.zd, ref.zdd, x_k_guess=xk, skip_failed=True)
