@@ -7,7 +7,7 @@ femur at a contact location) where the patellar ligament cannot reach the line o
 face, and the half-chord sqrt(disc) of the patella's geometry (kneeforce.model.patella) was the
 square root of a negative number.  The geometry is now continued there (patella._root), so the
 NLP and its derivatives are finite over the variables' bounds.  (A step of SQP from a QP that
-qrqp could not solve can still leave the bounds, where the passive fibre force overflows; SQP's
+the QP solver could not solve can still leave the bounds, where the passive fibre force overflows; SQP's
 evaluation warnings stay off for that, kneeforce.ocp.static._sqp, and IPOPT keeps to the bounds.)
 """
 from __future__ import annotations
@@ -110,3 +110,24 @@ def test_analyze_of_a_sit_to_stand_prints_no_casadi_warning(tmp_path):
     assert not [line for line in lines if "casadi" in line.lower() or "warning" in line.lower()], r.stderr
     assert all(line.startswith("kneeforce analyze:") for line in lines), r.stderr
     assert "0 frame(s) without a solution" in r.stdout
+
+
+def test_a_frame_whose_motion_pulls_on_the_ground_is_held_by_the_residual_force(subject6):
+    """Subject 6 sits down faster than it falls at frames 430-436 of STSFast1 (the measured
+    accelerations give a whole-body vertical force m (a_y + g) < 0, which a floor cannot pull).
+    The residual force on the HAT takes it: every frame has a solution, the feet's vertical
+    force (whole-body Newton less the residual, the foot's pin reaction) is not negative, and
+    the centre of pressure lies between heel and MTP under it.  (With whole-body Newton alone
+    bounding the centre of pressure these frames had no static solution.)"""
+    problem, motion = subject6
+    body = problem.body
+    so = reading_optimizer(problem)
+    frames = slice(426, 441)
+    z, zd, zdd = (v[frames] for v in motion.on(body.coordinates))
+    s = so.solve(motion.t[frames], z, zd, zdd)
+    assert s.stats["success"] and s.stats["failed_frames"] == []
+    F_V = np.array([float(body.functions["grf"](s.z[k], zd[k], zdd[k], s.S[k])[1]) for k in range(len(z))])
+    assert (F_V < 0).sum() >= 5, "the window should hold the frames the ground cannot"
+    feet = F_V - s.actuators["residual_force_y_N"]
+    assert np.all(feet >= -1e-6 * body.body_weight)
+    assert np.all(s.S <= 1e-6) and np.all(s.S >= body.heel_x * feet - 1e-6)

@@ -14,10 +14,29 @@ kneeforce.model.coordinates), the toe torque S and the patella angle::
 
 The frames are independent: one small NLP is built once and solved per frame.  Each frame is
 solved first by CasADi's SQP method (``sqpmethod``: exact Hessian convexified by eigenvalue
-clipping, the active-set QP solver ``qrqp``), which on this 11-variable problem needs about
-4 iterations and 1.3 ms; IPOPT (interior point), about 9 iterations and 6-7 ms, most of it
+clipping, the dense active-set QP solver qpOASES), which on this 11-17-variable problem needs
+about 4 iterations and 1 ms; IPOPT (interior point), about 9 iterations and 4-6 ms, most of it
 IPOPT's fixed cost per call, is the fallback for a frame where SQP stops without converging.
-Both converge to the problem's own tolerance and agree to it (tests/test_static_solvers.py).
+Whichever method returns a point, it is accepted on IPOPT's scaled optimality error
+(:func:`kkt_error`), not on the method's word.  Both converge to the problem's own
+tolerance and agree to it (tests/test_static_solvers.py).
+
+Why SQP left so many frames to IPOPT before (the video squat of tests/data/recordings: 701 of
+its 1602 frame solves; now 69): CasADi's eigenvalue clipping computes each Hessian block's
+eigenvalues by symmetric QR (Golub & Van Loan's Alg. 8.3.3), but where the tridiagonal matrix
+splits at an interior off-diagonal it keeps iterating the block above the split with the shift
+of the block below and never iterates the block below, so the decomposition fails whenever the
+block below is not yet diagonal.  The frame's Hessian splits so wherever the Krylov space of the
+block's first variable misses an eigenvector: with the contact location first, the muscles'
+equal weights (a repeated eigenvalue 2) and the two residual forces' equal costs (a repeated
+eigenvalue 2000, their coupling to the contact location 1e-6) left two of them outside it, with
+different eigenvalues.  With the actuators first only the muscles' repeated eigenvalue can be
+left out, and its eigenspace is diagonal in any basis (``casadi.convexify`` fails on the
+first order's Hessian block and succeeds on the second's).  Of the 801 inverse-dynamics frames
+SQP (then with qrqp) left 477 to IPOPT with the contact location first and 93 with the
+actuators first, no other change.  The rest were SQP's absolute dual tolerance, below what
+floating point resolves where the actuators' cost reaches 1e2-1e5 (OBJECTIVE_MAX_GRADIENT,
+kkt_error), and qrqp's QPs (QP_SOLVER).
 Everything the NLP shares with the optimal control problem (residuals, bounds, scales,
 objective terms) comes from :class:`~kneeforce.ocp.formulation.Formulation`.
 """
@@ -157,8 +176,8 @@ IPOPT_WARM_START = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_strategy": "
 #: default (its options nlp_scaling_method = gradient-based, nlp_scaling_max_gradient = 100).
 #: IPOPT scales its own problem so; SQP's dual tolerance is absolute, and where a frame needs
 #: the actuators (objective 1e2-1e5) it could not be met in floating point: on the 801 frames of
-#: the video squat of tests/data/recordings SQP stalled at 220 of them (SQP_STALL), or failed
-#: to convexify, and IPOPT solved 476, against ... with the factor
+#: the video squat of tests/data/recordings SQP stalled at 220 of them (SQP_STALL) with the
+#: contact location first (StaticOptimizer's layout), 194 with the factor
 OBJECTIVE_MAX_GRADIENT = 100.0
 #: the scaled optimality error (kkt_error) at which a point SQP cannot improve on (SQP_STALL) is
 #: accepted, its constraints met to the frame's tolerance: IPOPT's acceptable_tol (default 1e-6),
@@ -166,8 +185,10 @@ OBJECTIVE_MAX_GRADIENT = 100.0
 ACCEPTABLE_TOL = 1e-6
 #: sqpmethod's status when its QP step falls below its minimum step size.  With the actuators'
 #: cost the objective reaches 1e2-1e5 where a frame needs them, and SQP's absolute dual
-#: tolerance is then below what the QP step can resolve: it stops there with a zero step, a KKT
-#: point of the NLP when the point is feasible, which is accepted (StaticOptimizer.solve_frame)
+#: tolerance is then below what the QP step can resolve: it stops there with a zero step.  Its
+#: point is accepted at ACCEPTABLE_TOL (StaticOptimizer.solve_frame).  The status is read only
+#: for that: after a failure CasADi 3.7 can report the previous call's status (a frame whose
+#: convexification failed read "Solve_Succeeded"), so a point is never accepted on it alone
 SQP_STALL = "Search_Direction_Becomes_Too_Small"
 
 
