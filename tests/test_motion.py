@@ -751,3 +751,17 @@ def test_measured_cop_not_placed_keeps_the_forces_only_reading(analyzed, run50, 
         np.testing.assert_allclose(res["toe_torque_Nm"], ref["toe_torque_Nm"], atol=1e-3)
         heel_x = load_problem(run50).body.heel_x
         assert np.all(res["cop_x_m"] <= 1e-6) and np.all(res["cop_x_m"] >= heel_x - 1e-6)
+
+
+def test_the_readings_in_parallel_are_the_readings_in_sequence(run50, analyzed):
+    """kneeforce analyze computes its two readings on two processors (kneeforce.run.fork): the
+    trajectories are those of analyze(parallel=False), to the last digit."""
+    from kneeforce.analysis.motion_loads import analyze
+    from kneeforce.results.trajectory import Trajectory
+    problem = load_problem(run50)
+    m = load_motion(run50 / "opensim" / "motion.mot", cutoff=0.0, body=problem.body)
+    here = analyze(problem, m, parallel=False)
+    for stem, traj in here.trajectories.items():
+        saved = Trajectory.load(analyzed, stem)        # the command's, in parallel where it can fork
+        for col in ("tibiofemoral_force_per_knee_N", "x_k_m", "force_VAS_lumped_N", "residual_moment_Nm"):
+            assert np.array_equal(np.asarray(saved[col]), np.asarray(traj[col]), equal_nan=True), (stem, col)

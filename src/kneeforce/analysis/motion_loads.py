@@ -229,20 +229,25 @@ class AnalysisFailed(RuntimeError):
     """No frame of the motion has a static solution."""
 
 
-def analyze(problem, motion: MeasuredMotion, grf: MeasuredGRF | None = None, cutoff: float = 6.0) -> Analysis:
-    """Every reading along ``motion``; raises AnalysisFailed if a reading solves no frame."""
+def analyze(problem, motion: MeasuredMotion, grf: MeasuredGRF | None = None, cutoff: float = 6.0,
+            parallel: bool = False) -> Analysis:
+    """Every reading along ``motion``; raises AnalysisFailed if a reading solves no frame.
+    ``parallel``: the two readings on two processors (kneeforce.run.fork.both; the command
+    line's choice: the same results, in about the time of the longer reading)."""
+    from ..run.fork import both
     grid = on_grid(grf, motion.t, cutoff) if grf is not None else {}
     grid, mtp, note = _with_measured_moment(problem.body, motion, grid) if grid else (grid, None, None)
     optimizers = {False: reading_optimizer(problem)}     # built once, shared by the readings that need it
     if grid:
         optimizers[True] = reading_optimizer(problem, grid)
-    trajs = {}
-    for r in READINGS:
+
+    def reading(r: Reading):
         ground = grid if r.measured_ground else None
-        traj = r.run(problem, motion, optimizers[bool(ground)], ground)
-        if np.all(np.isnan(traj["tibiofemoral_force_per_knee_N"])):
+        return lambda: r.run(problem, motion, optimizers[bool(ground)], ground)
+    trajs = dict(zip((r.stem for r in READINGS), both(*(reading(r) for r in READINGS), parallel=parallel)))
+    for r in READINGS:
+        if np.all(np.isnan(trajs[r.stem]["tibiofemoral_force_per_knee_N"])):
             raise AnalysisFailed(f"{r.stem}: no frame of the motion has a static solution")
-        trajs[r.stem] = traj
     a = Analysis(motion, trajs, grf, grid, mtp_lab=mtp, cop_note=note)
     a.summary = summarize_analysis(problem, a)
     return a

@@ -103,7 +103,7 @@ def analyze_recording(args, command: str, problem, motion, grf):
               f"{m.convention} convention, side {m.side or 'unsuffixed'}, cut-off {args.cutoff:g} Hz",
               file=sys.stderr)
     try:
-        result = analyze(problem, motion, grf, args.cutoff)
+        result = analyze(problem, motion, grf, args.cutoff, parallel=True)
     except AnalysisFailed as e:
         print(f"kneeforce {command}: FAILED: {e}", file=sys.stderr)
         return None, None

@@ -36,7 +36,7 @@ first order's Hessian block and succeeds on the second's).  Of the 801 inverse-d
 SQP (then with qrqp) left 477 to IPOPT with the contact location first and 93 with the
 actuators first, no other change.  The rest were SQP's absolute dual tolerance, below what
 floating point resolves where the actuators' cost reaches 1e2-1e5 (OBJECTIVE_MAX_GRADIENT,
-kkt_error), and qrqp's QPs (QP_SOLVER).
+kkt_error), and qrqp's QPs (QP_SOLVERS).
 Everything the NLP shares with the optimal control problem (residuals, bounds, scales,
 objective terms) comes from :class:`~kneeforce.ocp.formulation.Formulation`.
 """
@@ -99,17 +99,30 @@ ELASTIC_PENALTY = 100.0
 FEASIBILITY_OBJECTIVE_WEIGHT = 1e-4
 #: SQP iterations before the frame goes on to its next attempt (converged frames take 3-8)
 SQP_MAX_ITER = 50
-#: the QP solver's working-set changes per QP (qpOASES's nWSR).  A frame's QP has 17 variables
-#: and 25 constraints and is solved in 1-10; a degenerate one it cannot solve is left to the
-#: frame's next attempt without spending more (qrqp, the QP solver before qpOASES, spent its
-#: default 1000 iterations on such a QP, 5-80 ms)
+#: the QP solver's iterations (working-set changes) per QP.  A frame's QP has 11-17 variables and
+#: 19-25 constraints and is solved in 1-10; a degenerate one it cannot solve is left to the
+#: frame's next attempt without spending more: qrqp's default 1000 iterations, 5-80 ms, on the
+#: 801 frames of the video squat of tests/data/recordings took 5.9 s of the SQP attempts' 6 s,
+#: against 1.5 s with this limit, every frame's outcome and solution unchanged
 QP_MAX_ITER = 100
-#: the QP solver: qpOASES (Ferreau et al. 2014, Math. Program. Comput. 6:327-363), dense (the
-#: QP is small), on the convexified (positive definite) Hessian.  On the 1602 frame solves of
-#: the video squat of tests/data/recordings its QPs took 0.2 s against qrqp's 1.35 s, and SQP
-#: left 69 frames to IPOPT against qrqp's 144 (bench_solve.py)
-QP_SOLVER = ("qpoases", {"printLevel": "none", "sparse": False, "schur": False, "hessian_type": "posdef",
-                         "nWSR": QP_MAX_ITER, "error_on_fail": False})
+#: the QP solvers, both dense active-set methods on the convexified (positive definite) Hessian.
+#: qpOASES (Ferreau et al. 2014, Math. Program. Comput. 6:327-363) is the faster: on the 1602
+#: frame solves of the video squat its QPs took 0.2 s against qrqp's 1.35 s, and SQP left 69
+#: frames to IPOPT against 144 (the analysis in 7.4-9.6 s against 10-12 s).  But CasADi 3.7
+#: hot-starts each of its QPs from the last one, and once one fails (an infeasible
+#: linearization) every later hot start fails too, each printing "Unable to perform homotopy as
+#: previous QP is not solved" to the terminal: the paper's static optimization along the rise
+#: of a tracked squat then left every later frame to IPOPT.  So qpOASES solves the QPs of the
+#: NLP with the residual and reserve actuators, whose constraints the actuators can meet at any
+#: point (their linearization is feasible), and qrqp, which keeps no state from one QP to the
+#: next, those of the others (the paper's static optimization, whose bounds a frame may not
+#: meet, and the elastic and feasibility NLPs); a qpOASES SQP that fails twice in a row is built
+#: anew (StaticOptimizer.solve_frame)
+QP_SOLVERS = {
+    "qpoases": {"printLevel": "none", "sparse": False, "schur": False, "hessian_type": "posdef",
+                "nWSR": QP_MAX_ITER, "error_on_fail": False},
+    "qrqp": {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False,
+             "max_iter": QP_MAX_ITER}}
 #: the residual actuators on the HAT, as trajectory columns: a force at the hip along the ground's
 #: x (anterior) and y (up), N, and a sagittal couple, N m (counter-clockwise seen from the right)
 RESIDUAL_COLUMNS = ("residual_force_x_N", "residual_force_y_N", "residual_moment_Nm")
@@ -132,15 +145,14 @@ def reserves(coordinates, free_angles=()) -> dict[str, str]:
             if c.unit == "rad" and not c.fixed and not c.found and c.name not in free_angles}
 
 
-def _sqp(name, nlp, tolerance):
+def _sqp(name, nlp, tolerance, qpsol="qrqp"):
     """CasADi's SQP method with the exact Hessian (convexified by clipping its eigenvalues,
-    so every QP is convex) and the dense active-set QP solver (QP_SOLVER), all printing off:
+    so every QP is convex) and a dense active-set QP solver (QP_SOLVERS), all printing off:
     qpOASES prints its banner when it is built, through CasADi's output, which is Python's
     standard output here, so it is built with that output caught."""
-    qpsol, qp_options = QP_SOLVER
     with contextlib.redirect_stdout(io.StringIO()):
         return ca.nlpsol(name, "sqpmethod", nlp, {
-            "qpsol": qpsol, "qpsol_options": qp_options, "hessian_approximation": "exact",
+            "qpsol": qpsol, "qpsol_options": QP_SOLVERS[qpsol], "hessian_approximation": "exact",
             "convexify_strategy": "eigen-clip", "max_iter": SQP_MAX_ITER, "tol_pr": tolerance,
             "tol_du": tolerance, "print_time": False, "print_header": False, "print_iteration": False,
             "print_status": False, "error_on_fail": False,
@@ -354,6 +366,8 @@ class StaticOptimizer:
         self._solvers: dict[tuple[str, str], ca.Function] = {}
         self._grad_f = ca.Function("static_optimization_objective_gradient", [w, p], [ca.gradient(obj, w)])
         self._grad_lagrangian = {}
+        self._sqp_failures = 0          # consecutive failed attempts of the plain NLP's SQP (solve_frame)
+        self._qp_used = False           # whether the plain NLP's SQP has solved since it was built (solve)
         self.nlpsol("sqp")                  # every frame starts with it; the others are built on first use
         n_eq = eq.numel()
         self.lbg = np.r_[np.zeros(n_eq), -np.inf * np.ones(nm), np.zeros(nm + n_ineq)]
@@ -378,7 +392,9 @@ class StaticOptimizer:
         need only the plain SQP)."""
         key = (method, kind)
         if key not in self._solvers:
-            build = {"sqp": _sqp, "ipopt": _ipopt, "ipopt-warm": lambda *a: _ipopt(*a, warm=True)}[method]
+            qpsol = "qpoases" if self.actuators and kind == "plain" else "qrqp"     # QP_SOLVERS
+            build = {"sqp": lambda *a: _sqp(*a, qpsol=qpsol), "ipopt": _ipopt,
+                     "ipopt-warm": lambda *a: _ipopt(*a, warm=True)}[method]
             self._solvers[key] = build(f"static_optimization_{kind}_{method.replace('-', '_')}", self._nlps[kind],
                                        self.tolerance)
         return self._solvers[key]
@@ -521,6 +537,7 @@ class StaticOptimizer:
         def attempt(method, kind, x0, multipliers=None):
             nonlocal lam
             solver = self.nlpsol(method, kind)
+            self._qp_used |= (method, kind) == ("sqp", "plain")
             lbx, ubx = self.variable_bounds(kind)
             start = {} if multipliers is None else {"lam_x0": multipliers[0], "lam_g0": multipliers[1]}
             sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg, **start)
@@ -554,6 +571,11 @@ class StaticOptimizer:
             return x[:n], slack[:nm], slack[nm:], st, method, lam
 
         x, st = attempt("sqp", "plain", w0)
+        if self.actuators:      # qpOASES (QP_SOLVERS): one that fails twice in a row is built anew
+            self._sqp_failures = 0 if x is not None else self._sqp_failures + 1
+            if self._sqp_failures >= 2:
+                del self._solvers[("sqp", "plain")]
+                self._sqp_failures, self._qp_used = 0, False
         if x is not None:
             return result(x, st, "sqp")
         if self.actuators:      # feasible points at every frame: no feasibility test, IPOPT solves it
@@ -593,6 +615,11 @@ class StaticOptimizer:
         vel = np.atleast_2d(np.asarray(zd, float))
         acc = np.atleast_2d(np.asarray(zdd, float))
         K, nm = z.shape[0], self.n_muscles
+        if self.actuators and self._qp_used:
+            # qpOASES starts each QP from its last one (QP_SOLVERS): a motion is solved from a new
+            # one, so that its numbers do not depend on what this optimizer solved before
+            del self._solvers[("sqp", "plain")]
+            self._qp_used = False
         coords = self.coordinates
         if bool(self.ground) != (ground is not None):
             raise ValueError(f"ground: the optimizer applies {self.ground or 'no'} measured ground force")
