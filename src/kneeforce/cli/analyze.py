@@ -123,8 +123,8 @@ def cmd_analyze(args) -> int:
     result, settings = analyze_recording(args, "analyze", problem, motion, grf)
     if result is None:
         return EXIT_FAILED
-    write(args, lambda folder: write_analysis(folder, problem, result, settings, figures=not args.no_figures),
-          "analysis", protected=protected)
+    write(args, lambda folder: write_analysis(folder, problem, result, settings, figures=not args.no_figures,
+                                              parallel=True), "analysis", protected=protected)
     if not args.quiet:
         s = result.summary
         print(f"peak tibiofemoral force {s['peak_tibiofemoral_force_static_bw']:.2f} BW per knee (static "

@@ -108,7 +108,8 @@ def cmd_track(args) -> int:
               f"{tm.intervals} intervals; tracking the joint angles{' and the vertical ground force' if tm.grf else ''}"
               f" (objective.tracking_weight {problem.objective.tracking_weight:g}); configuration "
               f"{problem.config_hash()[:12]}", file=sys.stderr)
-    sol = solve_or_report("track", lambda: solve_tracking(problem, tm.reference, progress=None if args.quiet else sys.stderr))
+    sol = solve_or_report("track", lambda: solve_tracking(problem, tm.reference, progress=None if args.quiet else sys.stderr,
+                                                               parallel=True))
     if sol is None:
         return EXIT_FAILED
     sol.summary.update({"motion_file": args.motion.name, "coordinate_convention": tm.motion.mapping.convention,

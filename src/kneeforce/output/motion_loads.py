@@ -44,9 +44,12 @@ def measured_grf_columns(a: Analysis, body_weight: float) -> dict:
     return cols
 
 
-def write_analysis(folder: Path, problem, a: Analysis, settings: dict, figures: bool = True) -> None:
+def write_analysis(folder: Path, problem, a: Analysis, settings: dict, figures: bool = True,
+                   parallel: bool = False) -> None:
     """The results folder of an analysis (``folder`` exists): trajectories, filtered_motion.mot,
-    summary.json, config.json, measured_ground_force.csv (with --grf), figures and animation."""
+    summary.json, config.json, measured_ground_force.csv (with --grf), figures and animation;
+    ``parallel``: the figures and the animation on two processors (kneeforce.run.fork.both:
+    the same files; each is written atomically, so the folder is the same either way)."""
     from ..config.schema import to_plain
     from ..io.atomic import atomic_write_text, csv_text
     folder = Path(folder)
@@ -60,11 +63,15 @@ def write_analysis(folder: Path, problem, a: Analysis, settings: dict, figures: 
          "config_hash": problem.config_hash()}, indent=2, default=float))
     atomic_write_text(folder / "summary.json", json.dumps(a.summary, indent=2, sort_keys=True, default=float))
     if figures:
+        from ..run.fork import both
+        from .animation import write_animation
         from .figures import write_analysis_figures
         static = a.trajectories["static_optimization"]
-        write_analysis_figures(folder / "figures", static, a.grf_on_grid.get("vertical"),
-                               flagged=a.summary.get("consistency_flagged_frame_list_static", ()),
-                               thresholds=a.summary.get("residual_thresholds", {}).get("thresholds"))
-        if not np.any(np.isnan(static["tibiofemoral_force_per_knee_N"])):
-            from .animation import write_animation
-            write_animation(folder / "animation", problem.body, static)
+
+        def animation():
+            if not np.any(np.isnan(static["tibiofemoral_force_per_knee_N"])):
+                write_animation(folder / "animation", problem.body, static)
+        both(animation, lambda: write_analysis_figures(
+            folder / "figures", static, a.grf_on_grid.get("vertical"),
+            flagged=a.summary.get("consistency_flagged_frame_list_static", ()),
+            thresholds=a.summary.get("residual_thresholds", {}).get("thresholds")), parallel=parallel)

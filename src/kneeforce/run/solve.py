@@ -22,6 +22,7 @@ from ..problem.definition import Problem
 from ..results.solution import Solution
 from ..results.summary import summarize, versions
 from ..results.trajectory import derive
+from .fork import both
 from .readings import quasistatic_along_motion, static_along_motion
 
 
@@ -67,13 +68,14 @@ def solve(problem: Problem, guess: OcpResult | None = None, progress=None, stati
     return finish(problem, raw, t0, static_along, task)
 
 
-def finish(problem: Problem, raw: OcpResult, t0: float, static_along: bool = True, task: Task | None = None
-           ) -> Solution:
+def finish(problem: Problem, raw: OcpResult, t0: float, static_along: bool = True, task: Task | None = None,
+           parallel: bool = False) -> Solution:
     """A solver's raw result as a Solution (the trajectories derived from it, static
     optimization along its motion, the summary with the task's outputs); raises SolveFailed
     if it did not converge.  The task (default: the problem's) adds its time offset to the
     mesh times (a tracked motion keeps its file's times) and says the likely cause of an
-    infeasible problem."""
+    infeasible problem.  ``parallel``: the two static readings on two processors
+    (kneeforce.run.fork.both: the same numbers)."""
     task = task if task is not None else task_for(problem)
     stats = dict(raw.stats)
     if not stats.get("success") and stats.get("return_status") == "Infeasible_Problem_Detected":
@@ -94,8 +96,8 @@ def finish(problem: Problem, raw: OcpResult, t0: float, static_along: bool = Tru
     static = quasistatic = None
     if static_along:
         so = StaticOptimizer(problem)           # built once, shared by both readings
-        static = static_along_motion(problem, optimal, so)
-        quasistatic = quasistatic_along_motion(problem, optimal, so)
+        static, quasistatic = both(lambda: static_along_motion(problem, optimal, so),
+                                   lambda: quasistatic_along_motion(problem, optimal, so), parallel=parallel)
     stats["total_wall_time_s"] = time.perf_counter() - t0
     sol = Solution(optimal, static, stats, raw, quasistatic=quasistatic)
     sol.summary = summarize(problem, sol)
@@ -106,14 +108,14 @@ def finish(problem: Problem, raw: OcpResult, t0: float, static_along: bool = Tru
 
 
 def solve_tracking(problem: Problem, reference: TrackingReference, progress=None,
-                   static_along: bool = True) -> Solution:
+                   static_along: bool = True, parallel: bool = False) -> Solution:
     """Track ``reference`` (``problem`` from kneeforce.ocp.tasks.tracking.tracking_problem):
     collocation with the tracking task; raises SolveFailed if the optimizer does not converge
-    (or the motion has no static solution for the guess)."""
+    (or the motion has no static solution for the guess).  ``parallel``: finish's."""
     t0 = time.perf_counter()
     task = TrackingTask(problem, reference)
     try:
         raw = Collocation(problem, task=task).solve(progress=progress)
     except OptimizationFailed as e:
         raise SolveFailed(f"tracking: {e}", dict(e.stats)) from None
-    return finish(problem, raw, t0, static_along, task)
+    return finish(problem, raw, t0, static_along, task, parallel=parallel)
