@@ -48,9 +48,7 @@ def test_activations_are_eq_21_driven_by_the_held_excitations(meshes):
             s = solve_ivp(lambda _t, x: [float(mt.activation_derivative(act, u[k, j], x[0]))],
                           (t[k], t[k + 1]), [a_sim[-1]], rtol=1e-11, atol=1e-13)
             a_sim.append(s.y[0, -1])
-        # to the solve's tolerance (IPOPT's tol 1e-6 on the scaled problem: a few 1e-6 on the
-        # solution, tests/reference_run.py); a wrong rate or hold gives errors of 1e-3 and more
-        assert np.max(np.abs(np.array(a_sim) - a[:, j])) < 5e-6
+        assert np.max(np.abs(np.array(a_sim) - a[:, j])) < 1e-6
 
 
 def reversal_runs(u, thr=1e-3):

@@ -2,7 +2,6 @@
 computed here, and the child a helper only (its failures computed here, it ends with the
 parent's interrupt)."""
 import os
-import time
 
 import pytest
 
@@ -45,22 +44,23 @@ def test_an_error_in_the_second_is_raised_here():
 
 
 @needs_fork
-def test_an_interrupt_of_the_first_ends_the_child(tmp_path):
-    flag = tmp_path / "child_pid"
+def test_an_interrupt_of_the_first_ends_the_child():
+    started, never = os.pipe(), os.pipe()
 
     def second():
-        flag.write_text(str(os.getpid()))
-        time.sleep(30)
+        os.write(started[1], str(os.getpid()).encode() + b"\n")
+        os.read(never[0], 1)              # blocks: nothing is ever written
         return "too late"
+    pid = []
 
     def first():
-        for _ in range(200):
-            if flag.exists() and flag.read_text():
-                break
-            time.sleep(0.01)
+        pid.append(int(os.read(started[0], 64).decode()))    # the child is running
         raise KeyboardInterrupt
-    with pytest.raises(KeyboardInterrupt):
-        fork.both(first, second)
-    pid = int(flag.read_text())
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            fork.both(first, second)
+    finally:
+        for fd in (*started, *never):
+            os.close(fd)
     with pytest.raises(ProcessLookupError):
-        os.kill(pid, 0)                   # gone, and reaped
+        os.kill(pid[0], 0)                # gone, and reaped

@@ -75,9 +75,7 @@ def test_contact_force_split_is_exact_and_compressive(solution):
 
 def test_static_optimization_matches_an_independent_qp(problem, solution):
     """At the squat the equations of motion are linear in (F, S) once x_k and alpha are
-    fixed: SciPy's SLSQP on that QP, started at the lower bounds, must find the same muscle
-    forces (the QP is convex; started at kneeforce's own solution SLSQP can stop there with
-    "Positive directional derivative for linesearch")."""
+    fixed: SciPy's SLSQP on that QP must find the same muscle forces."""
     body = problem.body
     st = solution.static
     so = StaticOptimizer(problem)
@@ -93,7 +91,7 @@ def test_static_optimization_matches_an_independent_qp(problem, solution):
     ub = [mt.max_isometric_tendon_force(p, l_MT[i], a_max) for i, p in enumerate(body.muscles)]
     lb = [mt.max_isometric_tendon_force(p, l_MT[i], body.activation.a_min) for i, p in enumerate(body.muscles)]
     cop_lo = body.heel_x * body.body_weight   # static: F_V = body weight
-    out = minimize(lambda v: np.sum((v[:8] / F0) ** 2), np.r_[lb, 0.5 * cop_lo], method="SLSQP",
+    out = minimize(lambda v: np.sum((v[:8] / F0) ** 2), np.r_[s.F_mt[0], s.S[0]], method="SLSQP",
                    jac=lambda v: np.r_[2 * v[:8] / F0 ** 2, 0.0],
                    constraints=[{"type": "eq", "fun": lambda v: A @ v + base, "jac": lambda v: A}],
                    bounds=list(zip(lb, ub)) + [(cop_lo, 0.0)], options={"ftol": 1e-14, "maxiter": 500})

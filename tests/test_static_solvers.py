@@ -88,9 +88,8 @@ def test_sqp_and_ipopt_find_the_same_optimum(optimizer, motion, along):
 def test_every_frame_along_the_optimal_control_motion_has_a_solution(along):
     st = along.stats
     assert st["success"] and st["failed_frames"] == [] and not np.isnan(along.F_mt).any()
-    # the SQP path converges on its own here: IPOPT is a fallback, not the rule (it solves the
-    # elastic NLP of frame 97, where SQP stalls at the feasibility step's point)
-    assert set(st["ipopt_frames"]) <= set(st["elastic_frames"]) and len(st["ipopt_frames"]) <= 1
+    # the SQP path converges on its own here: IPOPT is a fallback, not the rule
+    assert st["ipopt_frames"] == []
 
 
 def test_elastic_frames_are_those_without_a_plain_solution(optimizer, motion, along):
@@ -138,20 +137,17 @@ def test_a_solver_without_statistics_counts_as_not_converged():
     assert st["success"] is False and "construction from null" in st["return_status"]
 
 
-def test_a_frame_with_a_plain_solution_is_never_made_elastic(monkeypatch):
+def test_a_frame_with_a_plain_solution_is_never_made_elastic():
     """Standing (0/0/0 on BEFORE_STANDING_FIX's model) with a heavily weighted ACL term: the
     elastic NLP's penalty is not exact there (relaxing the lower bounds by 0.007 F0 would lower
-    the objective from 5.86 to 3.32).  SQP on the plain NLP is stopped after one iteration (it
-    converges there with qpOASES; with qrqp it did not), so the frame goes on: the feasibility
-    step finds that the bounds can be met, so the frame is solved plain, by IPOPT, to IPOPT's
-    own optimum."""
+    the objective from 5.86 to 3.32), and SQP does not converge on the plain NLP from the
+    standard start.  The feasibility step finds that the bounds can be met, so the frame is
+    solved plain, by IPOPT, to IPOPT's own optimum."""
     from kneeforce.problem.definition import posture_z
     problem = problem_from_mapping({"objective": {"term": [
         {"kind": "muscle_stress_squared", "weight": 1.0},
         {"kind": "ligament_force_squared", "ligament": "ACL", "weight": 50.0}]}, **BEFORE_STANDING_FIX})
-    monkeypatch.setattr(static_module, "SQP_MAX_ITER", 1)
-    so = StaticOptimizer(problem)           # builds the plain NLP's SQP, with one iteration
-    monkeypatch.setattr(static_module, "SQP_MAX_ITER", 50)     # the feasibility step's, built on use
+    so = StaticOptimizer(problem)
     z = np.asarray(posture_z(problem.body.coordinates, problem.task.final), float)[None, :]
     s = so.solve([0.0], z, 0 * z, 0 * z)
     assert s.stats["success"] and s.stats["elastic_frames"] == [] and s.stats["max_bound_deficit"] == 0.0

@@ -94,7 +94,7 @@ def _figures_and_report(folder, problem, sol):
     """Figures, animation, OpenSim files and the report (kneeforce.output.writers)."""
     from ..output.writers import write_outputs
     write_outputs(folder, problem=problem, optimal=sol.optimal, static=sol.static, summary=sol.summary,
-                  quasistatic=sol.quasistatic)
+                  quasistatic=sol.quasistatic, parallel=True)
 
 
 def _along(folder: Path, study_problem, study) -> tuple:

@@ -14,7 +14,7 @@ kneeforce.model.coordinates), the toe torque S and the patella angle::
 
 The frames are independent: one small NLP is built once and solved per frame.  Each frame is
 solved first by CasADi's SQP method (``sqpmethod``: exact Hessian convexified by eigenvalue
-clipping, the dense active-set QP solver qpOASES), which on this 11-17-variable problem needs
+clipping, a dense active-set QP solver, QP_SOLVERS), which on this 11-17-variable problem needs
 about 4 iterations and 1 ms; IPOPT (interior point), about 9 iterations and 4-6 ms, most of it
 IPOPT's fixed cost per call, is the fallback for a frame where SQP stops without converging.
 Whichever method returns a point, it is accepted on IPOPT's scaled optimality error
@@ -547,12 +547,16 @@ class StaticOptimizer:
                 # SQP's own test is absolute and its status can be stale (SQP_STALL): its point
                 # and multipliers are judged by IPOPT's scaled test instead, to the same tolerance
                 lam_x, lam_g = np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel()
-                grad = np.array(self.lagrangian_gradient(kind)(x, p, lam_x, lam_g)).ravel()
-                error = kkt_error(grad, x, np.array(sol["g"]).ravel(), lam_x, lam_g, lbx, ubx, self.lbg, self.ubg)
+                g = np.array(sol["g"]).ravel()
+                error, violation = np.inf, np.inf
+                # a step that left the bounds far behind can overflow (show_eval_warnings, _sqp)
+                if all(np.isfinite(v).all() for v in (x, g, lam_x, lam_g)):
+                    grad = np.array(self.lagrangian_gradient(kind)(x, p, lam_x, lam_g)).ravel()
+                    error = kkt_error(grad, x, g, lam_x, lam_g, lbx, ubx, self.lbg, self.ubg)
+                    violation = _violation(x, g, lbx, ubx, self.lbg, self.ubg)
                 stalled = st.get("return_status") == SQP_STALL
                 converged = np.isfinite(error) and (error <= self.tolerance or (
-                    stalled and error <= ACCEPTABLE_TOL
-                    and _violation(x, np.array(sol["g"]).ravel(), lbx, ubx, self.lbg, self.ubg) <= self.tolerance))
+                    stalled and error <= ACCEPTABLE_TOL and violation <= self.tolerance))
                 st = {**st, "success": bool(converged), "kkt_error": error}
             if st.get("success") and kind == "plain":
                 lam = (np.array(sol["lam_x"]).ravel() / scale, np.array(sol["lam_g"]).ravel() / scale)

@@ -19,9 +19,11 @@ from .report import write_report
 
 
 def write_outputs(folder, problem=None, optimal=None, static=None, summary=None, figures=True, animation=True,
-              opensim=True, report=True, validation=True, quasistatic=None) -> dict:
+              opensim=True, report=True, validation=True, quasistatic=None, parallel: bool = False) -> dict:
     """Write figures, animation, OpenSim files, validation.json and report.html into ``folder``;
     what is not given is read from the folder (trajectories, summary; the model from config.json).
+    ``parallel``: the figures drawn on a second processor while the rest is written
+    (kneeforce.run.fork.both: the same files; the report, which embeds them, comes after).
     Returns {"figures": {...}, "animation": [...], "opensim": [...], "validation": [...], "report": path}."""
     folder = Path(folder)
     if optimal is None or summary is None:
@@ -33,17 +35,22 @@ def write_outputs(folder, problem=None, optimal=None, static=None, summary=None,
         quasistatic = results.load_quasistatic(folder)
     out = {}
     body = (problem or load_problem(folder)).body if (animation or opensim) else None
+    from ..run.fork import both
+    from .figures import write_figures
+
+    def the_rest():
+        if animation:
+            from .animation import write_animation
+            out["animation"] = write_animation(folder / "animation", body, optimal)
+        if opensim:
+            from .opensim import write_opensim
+            out["opensim"] = write_opensim(folder / "opensim", optimal, tibiofemoral=body.knee.joint)
+        if validation:
+            out["validation"] = _write_validation(folder, problem, optimal, static, summary)
+    _, drawn = both(the_rest, lambda: write_figures(folder / "figures", optimal, static, quasistatic=quasistatic)
+                    if figures else None, parallel=parallel and figures)
     if figures:
-        from .figures import write_figures
-        out["figures"] = write_figures(folder / "figures", optimal, static, quasistatic=quasistatic)
-    if animation:
-        from .animation import write_animation
-        out["animation"] = write_animation(folder / "animation", body, optimal)
-    if opensim:
-        from .opensim import write_opensim
-        out["opensim"] = write_opensim(folder / "opensim", optimal, tibiofemoral=body.knee.joint)
-    if validation:
-        out["validation"] = _write_validation(folder, problem, optimal, static, summary)
+        out = {"figures": drawn, **out}
     if report:
         out["report"] = write_report(folder, optimal, static, summary, problem)
     # a saved folder's manifest records what was written now (so --force still replaces it)
