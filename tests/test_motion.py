@@ -533,7 +533,7 @@ def test_every_frame_of_a_real_squat_has_a_static_solution():
 
 
 def test_ipopt_after_sqp_starts_from_the_previous_frames_multipliers():
-    """Frames 0-40 of the video-based squat, as StaticOptimizer.solve goes through them: where
+    """Frames 0-80 of the video-based squat, as StaticOptimizer.solve goes through them: where
     SQP stops without converging, IPOPT started from the previous frame's solution and its
     multipliers (IPOPT_WARM_START) converges to the optimum IPOPT finds from the point alone,
     within the constraints: the objective to 5e-6 relative (IPOPT relaxes each bound by 1e-8,
@@ -552,7 +552,7 @@ def test_ipopt_after_sqp_starts_from_the_previous_frames_multipliers():
     nlp = so._nlps["plain"]
     fg = ca.Function("fg", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])
     w0, lam0, warm_iterations, cold_iterations = so.guess(z[0, so.coordinates.index("phi_k")]), None, 0, 0
-    for k in range(41):
+    for k in range(81):             # SQP leaves frames 46, 47, 56 and 72 of them to IPOPT
         p = so.parameters(z[k], zd[k], zdd[k])
         w, _, _, st, method, lam = so.solve_frame(w0, p, lam0)
         assert w is not None and lam is not None, k
@@ -751,3 +751,17 @@ def test_measured_cop_not_placed_keeps_the_forces_only_reading(analyzed, run50, 
         np.testing.assert_allclose(res["toe_torque_Nm"], ref["toe_torque_Nm"], atol=1e-3)
         heel_x = load_problem(run50).body.heel_x
         assert np.all(res["cop_x_m"] <= 1e-6) and np.all(res["cop_x_m"] >= heel_x - 1e-6)
+
+
+def test_the_readings_in_parallel_are_the_readings_in_sequence(run50, analyzed):
+    """kneeforce analyze computes its two readings on two processors (kneeforce.run.fork): the
+    trajectories are those of analyze(parallel=False), to the last digit."""
+    from kneeforce.analysis.motion_loads import analyze
+    from kneeforce.results.trajectory import Trajectory
+    problem = load_problem(run50)
+    m = load_motion(run50 / "opensim" / "motion.mot", cutoff=0.0, body=problem.body)
+    here = analyze(problem, m, parallel=False)
+    for stem, traj in here.trajectories.items():
+        saved = Trajectory.load(analyzed, stem)        # the command's, in parallel where it can fork
+        for col in ("tibiofemoral_force_per_knee_N", "x_k_m", "force_VAS_lumped_N", "residual_moment_Nm"):
+            assert np.array_equal(np.asarray(saved[col]), np.asarray(traj[col]), equal_nan=True), (stem, col)
