@@ -334,6 +334,8 @@ class StaticOptimizer:
                                  if actuators else ())
         scales = lambda names: [coords[n].scale for n in names]  # noqa: E731
         units = lambda names: ", ".join(sorted({coords[n].unit for n in names}))  # noqa: E731
+        # the actuators first: with the contact location first CasADi's eigenvalue clipping fails
+        # on most frames that need them (the module docstring)
         blocks = ([Block.of("residual", RESIDUAL_COLUMNS, "N, N m", ACTUATOR_SCALE),
                    Block.of("reserve", self.reserve_coordinates, "N m", ACTUATOR_SCALE)] if actuators else [])
         blocks += [Block.of("found", self.found, units(self.found), scales(self.found))]
