@@ -189,3 +189,22 @@ def test_a_rest_posture_below_the_isometric_minimum_is_infeasible_and_names_the_
     assert "VAS needs -0.023 F0" in str(e.value) and "HAMS" not in str(e.value)
     assert e.value.stats["below_minimum"] == {"VAS": 0.023} and e.value.stats["saturated"] == {}
     assert e.value.stats["infeasible"] is True
+
+
+def test_a_qpoases_sqp_that_fails_twice_in_a_row_is_built_anew(monkeypatch):
+    """With the actuators the SQP's QPs are qpOASES's, whose hot start cannot recover from a
+    failed QP (kneeforce.ocp.static.QP_SOLVERS): after two failed attempts in a row the SQP is
+    built anew, after one it is kept, and IPOPT still solves each frame.  SQP is stopped after
+    one iteration here, so that its attempts fail."""
+    from kneeforce.problem.definition import posture_z
+    problem = problem_from_mapping({})
+    monkeypatch.setattr(static_module, "SQP_MAX_ITER", 1)
+    so = StaticOptimizer(problem, actuators=True)
+    z = np.asarray(posture_z(problem.body.coordinates, problem.task.initial), float)
+    w0, p = so.guess(z[so.coordinates.index("phi_k")]), so.parameters(z, 0 * z, 0 * z)
+    built = so.nlpsol("sqp")
+    first = so.solve_frame(w0, p)
+    assert first[4] == "ipopt" and so.nlpsol("sqp") is built          # one failure: kept
+    second = so.solve_frame(w0, p)
+    assert second[4] == "ipopt" and so.nlpsol("sqp") is not built     # two in a row: new
+    np.testing.assert_allclose(second[0], first[0], atol=1e-6)

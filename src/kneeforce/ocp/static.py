@@ -433,13 +433,13 @@ class StaticOptimizer:
             named.update(zip(self.free_angles, ca.vertsplit(free_angles)))
         return ca.vertcat(*self.coordinates.of(named))
 
-    def parameters(self, z, zd, zdd, ground=(), objective_scale: float = 1.0) -> np.ndarray:
+    def parameters(self, z, zd, zdd, ground=()) -> np.ndarray:
         """The NLP's parameter vector of one frame from its coordinates, velocities and
         accelerations (SI; the found coordinates' values in z are not used), with a measured
         ground force its components (N, N m, the order of ``self.ground``), and the plain NLP's
-        objective factor (:meth:`solve_frame` sets its own)."""
+        objective factor 1 (:meth:`solve_frame` sets its own)."""
         z = np.asarray(z, float)
-        return np.r_[[z[self.coordinates.index(n)] for n in self.given], zd, zdd, ground, objective_scale]
+        return np.r_[[z[self.coordinates.index(n)] for n in self.given], zd, zdd, ground, 1.0]
 
     def objective_scale(self, w0, p) -> float:
         """The plain NLP's objective factor at the start ``w0``: IPOPT's gradient-based scaling
@@ -533,7 +533,7 @@ class StaticOptimizer:
         # the objective's factor for this frame (the multipliers of the plain NLP scale with it:
         # they are taken and given unscaled)
         p = np.array(p, float)
-        p[-1] = scale = self.objective_scale(w0, p)
+        p[self.p_layout["objective_scale"]] = scale = self.objective_scale(w0, p)
         lam0 = None if lam0 is None else (scale * lam0[0], scale * lam0[1])
 
         def attempt(method, kind, x0, multipliers=None):

@@ -36,7 +36,10 @@ def write_outputs(folder, problem=None, optimal=None, static=None, summary=None,
     out = {}
     body = (problem or load_problem(folder)).body if (animation or opensim) else None
     from ..run.fork import both
-    from .figures import write_figures
+
+    def draw():
+        from .figures import write_figures
+        return write_figures(folder / "figures", optimal, static, quasistatic=quasistatic)
 
     def the_rest():
         if animation:
@@ -47,10 +50,10 @@ def write_outputs(folder, problem=None, optimal=None, static=None, summary=None,
             out["opensim"] = write_opensim(folder / "opensim", optimal, tibiofemoral=body.knee.joint)
         if validation:
             out["validation"] = _write_validation(folder, problem, optimal, static, summary)
-    _, drawn = both(the_rest, lambda: write_figures(folder / "figures", optimal, static, quasistatic=quasistatic)
-                    if figures else None, parallel=parallel and figures)
     if figures:
-        out = {"figures": drawn, **out}
+        _, out["figures"] = both(the_rest, draw, parallel=parallel)
+    else:
+        the_rest()
     if report:
         out["report"] = write_report(folder, optimal, static, summary, problem)
     # a saved folder's manifest records what was written now (so --force still replaces it)
